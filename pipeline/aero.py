@@ -1,0 +1,142 @@
+"""Quasi-steady translational aerodynamics of flapping wings (REFERENCE.md, the paper's Eq. 1-2).
+
+One model, shared by the simulator and by the analysis of measured kinematics::
+
+    F_L = ½ ρ S U_t² r̂₂² C_L(α),   F_D = ½ ρ S U_t² r̂₂² C_D(α)
+
+with the Robofly coefficients ``C_L = 0.225 + 1.58 sin(2.13 α − 7.20°)`` and
+``C_D = 1.92 − 1.55 cos(2.04 α − 9.82°)`` (α in degrees, Sane & Dickinson 2001). ``U_t`` is the
+wing-tip velocity (wing motion + body translation + body rotation), drag is anti-parallel to
+it, lift perpendicular to drag and to the span, on the side of the chord's leading edge
+(negative ``C_L`` past 90° turns it round), and α is the angle between the chord and ``U_t``.
+The force acts at the chord centre, 70 % of the span from the hinge.
+
+Everything here is SI (m, m/s, N, N·m) and vectorised over leading dimensions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from hullrec.morphology import Morphology
+
+__all__ = [
+    "WingLoad",
+    "body_axes_torque",
+    "cross",
+    "force_coefficients",
+    "wing_load",
+]
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Cross product over the last axis (several times faster than ``np.cross`` on small
+    arrays, which matters in the simulator's integration loop)."""
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
+
+
+def force_coefficients(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Lift and drag coefficients at angle of attack ``alpha`` (radians, 0..π).
+
+    Checks (REFERENCE.md): ``C_L`` peaks at ≈ 1.805 near 45.6°, ``C_D(0) ≈ 0.393``,
+    ``C_D(90°) ≈ 3.461``.
+    """
+    a = np.degrees(np.asarray(alpha, dtype=float))
+    cl = 0.225 + 1.58 * np.sin(np.radians(2.13 * a - 7.20))
+    cd = 1.92 - 1.55 * np.cos(np.radians(2.04 * a - 9.82))
+    return cl, cd
+
+
+@dataclass(frozen=True, eq=False)
+class WingLoad:
+    """Aerodynamic load of one wing.
+
+    Attributes
+    ----------
+    force : numpy.ndarray, shape (..., 3)
+        Lift + drag (N), lab frame.
+    torque : numpy.ndarray, shape (..., 3)
+        About the centre of mass (N·m), lab frame.
+    alpha : numpy.ndarray, shape (...)
+        Angle of attack (radians).
+    """
+
+    force: np.ndarray
+    torque: np.ndarray
+    alpha: np.ndarray
+
+
+def _unit(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return np.where(n > 0, v / n, 0.0), n[..., 0]
+
+
+def wing_load(
+    span: np.ndarray,
+    chord: np.ndarray,
+    hinge: np.ndarray,
+    tip_velocity: np.ndarray,
+    morphology: Morphology,
+) -> WingLoad:
+    """Quasi-steady force and torque of one wing.
+
+    Parameters
+    ----------
+    span, chord : array_like, shape (..., 3)
+        Unit span (hinge to tip) and chord (trailing to leading edge) vectors, lab frame.
+    hinge : array_like, shape (..., 3)
+        Hinge position relative to the centre of mass (m), lab frame.
+    tip_velocity : array_like, shape (..., 3)
+        Velocity of the wing tip relative to still air (m/s), lab frame.
+    morphology : Morphology
+
+    Returns
+    -------
+    WingLoad
+    """
+    s = np.asarray(span, dtype=float)
+    c = np.asarray(chord, dtype=float)
+    u_hat, speed = _unit(np.asarray(tip_velocity, dtype=float))
+    alpha = np.arccos(np.clip(np.sum(c * u_hat, axis=-1), -1.0, 1.0))
+    cl, cd = force_coefficients(alpha)
+    q = (0.5 * morphology.air_density * morphology.wing_area_mm2 * 1e-6
+         * morphology.r2_squared * speed**2)
+    lift_dir, _ = _unit(cross(u_hat, s))
+    lift_dir = lift_dir * np.where(np.sum(lift_dir * c, axis=-1) < 0, -1.0, 1.0)[..., None]
+    force = (q * cl)[..., None] * lift_dir - (q * cd)[..., None] * u_hat
+    r_span = morphology.cop_span_fraction * morphology.wing_span_mm * 1e-3
+    arm = (np.asarray(hinge, dtype=float) + r_span * s
+           + morphology.cop_chord_offset_mm * 1e-3 * c)
+    return WingLoad(force=force, torque=cross(arm, force), alpha=alpha)
+
+
+def body_axes_torque(torque: np.ndarray, body_rotation: np.ndarray) -> np.ndarray:
+    """Roll, pitch and yaw torque about the body axes, signed as the body angles.
+
+    Parameters
+    ----------
+    torque : array_like, shape (..., 3)
+        Lab-frame torque (N·m).
+    body_rotation : array_like, shape (..., 3, 3)
+        ``R_body``, columns ``x_b, y_b, z_b``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (..., 3)
+        ``(roll, pitch, yaw)``, signed like the body angles of CONVENTIONS.md: roll about
+        ``x_b`` (positive lifts the left side), pitch about ``-y_b`` (positive nose up), yaw
+        about ``z_b``.
+    """
+    t = np.asarray(torque, dtype=float)
+    r = np.asarray(body_rotation, dtype=float)
+    local = np.einsum("...ji,...j->...i", r, t)  # components on x_b, y_b, z_b
+    return np.stack([local[..., 0], -local[..., 1], local[..., 2]], axis=-1)
