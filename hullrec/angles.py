@@ -39,7 +39,7 @@ SIDES = {"left": 1.0, "right": -1.0}
 def _rot(angle, i, j):
     a = np.asarray(angle, dtype=float)
     c, s = np.cos(a), np.sin(a)
-    r = np.zeros(a.shape + (3, 3))
+    r = np.zeros((*a.shape, 3, 3))
     k = 3 - i - j
     r[..., k, k] = 1.0
     r[..., i, i] = c

@@ -37,8 +37,8 @@ __all__ = [
     "WingStroke",
     "cycle_mean_load",
     "mean_pitch_acceleration",
-    "simulate",
     "periodic_motion",
+    "simulate",
     "stroke_angles",
     "trim",
 ]
@@ -498,8 +498,8 @@ def simulate(config: FlightConfig) -> FlightResult:
     ref = config.pitch_ref_deg
     dt_frame = 1.0 / config.fps
     dt = dt_frame / config.substeps
-    n_frames_pre = int(round(config.settle_ms * 1e-3 / dt_frame))
-    n_frames = n_frames_pre + int(math.floor(config.end_ms * 1e-3 / dt_frame + 1e-9)) + 1
+    n_frames_pre = round(config.settle_ms * 1e-3 / dt_frame)
+    n_frames = n_frames_pre + math.floor(config.end_ms * 1e-3 / dt_frame + 1e-9) + 1
     t0 = -n_frames_pre * dt_frame
     n_steps = (n_frames - 1) * config.substeps
     pulse = config.pulse
