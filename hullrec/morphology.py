@@ -38,8 +38,10 @@ class Morphology:
         dorsally (REFERENCE).
     hinge_mm : tuple
         Left wing hinge relative to the centre of mass in stroke-plane coordinates
-        ``(f, y_b, n)``: 0.18 mm anterior, 0.60 mm along the normal (REFERENCE), 0.30 mm to the
-        left (half the width of the thorax at the hinges). The right hinge is its mirror.
+        ``(f, y_b, n)``: 0.18 mm anterior, 0.60 mm along the normal (REFERENCE), 0.25 mm to the
+        left (REFERENCE gives no lateral offset: this puts the hinge on the dorsal side of the
+        thorax). The right hinge is its mirror. The lateral offset does not enter the pitch
+        dynamics.
     wing_span_mm, wing_chord_mm : float
         Span R (2.5 mm) and maximum chord (0.7 mm) of the elliptical planform.
     leading_edge_fraction : float
@@ -63,7 +65,7 @@ class Morphology:
     body_length_mm: float = 2.4
     thorax_width_mm: float = 0.78
     com_offset_mm: tuple[float, float, float] = (0.0, 0.0, 0.2)
-    hinge_mm: tuple[float, float, float] = (0.18, 0.30, 0.60)
+    hinge_mm: tuple[float, float, float] = (0.18, 0.25, 0.60)
     wing_span_mm: float = 2.5
     wing_chord_mm: float = 0.7
     leading_edge_fraction: float = 0.4

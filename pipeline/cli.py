@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import logging
+from dataclasses import replace
 
 import click
 
@@ -15,11 +16,14 @@ from calibration import CalibrationError, PixelConvention, write_calibration
 
 from .calibrate import calibrate_points_file, calibrate_wand_files, convert_calibration_file
 from .errors import InputError
+from .sim.dynamics import CONTROLLERS
+from .sim.render import Optics
+from .sim.scenarios import SCENARIOS
 
 log = logging.getLogger("hullrec")
 
 #: Errors that are the user's input, not a bug: shown as one line.
-USER_ERRORS = (CalibrationError, InputError, OSError)
+USER_ERRORS = (CalibrationError, InputError, OSError, FileExistsError)
 
 
 def user_errors(func):
@@ -183,6 +187,132 @@ def calibrate_convert(src, dst, names, image_size, pixel_origin, first_pixel):
         image_size=image_size,
     )
     click.echo(f"wrote {dst} ({len(calib.cameras)} cameras: {', '.join(calib.names)})")
+
+
+def _controller_options(func):
+    for opt in reversed([
+        click.option("--ki", type=float, default=0.3, show_default=True,
+                     help="Integral gain K_i (deg of φ_front per deg of pitch)."),
+        click.option("--kp-ms", type=float, default=7.0, show_default=True,
+                     help="Proportional gain K_p (ms)."),
+        click.option("--delay-ms", type=click.FloatRange(min=0), default=6.0,
+                     show_default=True, help="Controller delay ΔT (ms)."),
+        click.option("--mode", type=click.Choice(["continuous", "wingbeat"]),
+                     default="continuous", show_default=True,
+                     help="Continuous delay, or one update per wingbeat (the paper's scheme)."),
+    ]):
+        func = opt(func)
+    return func
+
+
+@cli.command()
+@click.option("--controller", type=click.Choice([*CONTROLLERS, "all"]), default="pi",
+              show_default=True, help="Controller after the pulse ('all': the four, Fig. 7).")
+@_controller_options
+@click.option("--limit", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Saturation |Δφ_front| ≤ LIMIT (deg).")
+@click.option("--pulse", "pulse_accel", type=float, default=None,
+              help="Pulse magnitude as pitch acceleration (rad/s², + nose up).")
+@click.option("--deflection", type=float, default=None,
+              help="Find the pulse giving this maximum deflection under PI (default 25).")
+@click.option("--pulse-ms", type=click.FloatRange(min=0), default=5.0, show_default=True)
+@click.option("--end-ms", type=click.FloatRange(min=1), default=300.0, show_default=True)
+@click.option("--settle-ms", type=click.FloatRange(min=0), default=100.0, show_default=True,
+              help="Steady flight under PI before the pulse.")
+@click.option("--fps", type=click.FloatRange(min=1), default=8000.0, show_default=True,
+              help="Output samples per second.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
+              help="CSV time series to write.")
+@click.option("--figure", type=click.Path(dir_okay=False), default=None,
+              help="Also draw body pitch against time (PNG).")
+@user_errors
+def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflection, pulse_ms,
+             end_ms, settle_ms, fps, output, figure):
+    """Flight dynamics only (no video): pitch perturbation and correction."""
+    import pandas as pd
+
+    from calibration.io import atomic_write_text
+
+    from .sim import dynamics as dyn
+    from .sim.report import correction_metrics, flight_table, plot_flights
+    from .sim.scenarios import pulse_for_deflection
+
+    if pulse_accel is not None and deflection is not None:
+        raise click.UsageError("give --pulse or --deflection, not both")
+    kinds = list(CONTROLLERS) if controller == "all" else [controller]
+    base = dyn.FlightConfig(
+        settle_controller=dyn.Controller("pi", ki, kp_ms, delay_ms, mode),
+        pulse=dyn.Pulse(0.0 if pulse_accel is None else pulse_accel, 0.0, pulse_ms),
+        settle_ms=settle_ms, end_ms=end_ms, fps=fps,
+    )
+    if pulse_accel is None:
+        pi = replace(base, controller=dyn.Controller("pi", ki, kp_ms, delay_ms, mode, limit))
+        accel, _ = pulse_for_deflection(replace(pi, end_ms=60.0), 25.0 if deflection is None
+                                        else deflection)
+        base = replace(base, pulse=replace(base.pulse, accel_rad_s2=accel))
+    results, tables = {}, []
+    click.echo(f"pulse {base.pulse.accel_rad_s2:.0f} rad/s² for {pulse_ms:g} ms")
+    click.echo(f"{'controller':<10} {'max_deg':>8} {'t90_ms':>7} {'final_deg':>9} "
+               f"{'settled_ms':>10} {'dz_mm':>7}")
+    for kind in kinds:
+        cfg = replace(base, controller=dyn.Controller(kind, ki, kp_ms, delay_ms, mode, limit))
+        r = dyn.simulate(cfg)
+        results[kind] = r
+        m = correction_metrics(r)
+        fmt = lambda v, f: f"{v:{f}}" if v is not None else "-"  # noqa: E731
+        click.echo(f"{kind:<10} {m['max_deflection_deg']:>8.1f} "
+                   f"{fmt(m['correction_time_ms'], '7.1f'):>7} {m['final_error_deg']:>9.2f} "
+                   f"{fmt(m['settled_ms'], '10.1f'):>10} {m['altitude_change_mm']:>7.1f}")
+        tables.append(flight_table(r).assign(controller=kind))
+    atomic_write_text(output, pd.concat(tables).to_csv(index=False, float_format="%.8g"))
+    click.echo(f"wrote {output}")
+    if figure:
+        plot_flights(results, figure)
+        click.echo(f"wrote {figure}")
+
+
+@cli.command()
+@click.argument("out_dir", type=click.Path(file_okay=False))
+@click.option("--scenario", type=click.Choice(list(SCENARIOS)), default="pitch-up",
+              show_default=True)
+@click.option("--frames", type=click.IntRange(min=2), default=None,
+              help="Movie length (default: the scenario's).")
+@click.option("--fps", type=click.FloatRange(min=1), default=8000.0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@_controller_options
+@click.option("--pulse-ms", type=click.FloatRange(min=0), default=5.0, show_default=True)
+@click.option("--pulse", "pulse_accel", type=float, default=None,
+              help="Pulse magnitude (rad/s²); default: found to give the scenario's deflection.")
+@click.option("--image-size", type=_Size(), default="512x512", show_default=True)
+@click.option("--read-noise", type=click.FloatRange(min=0), default=Optics.read_noise,
+              show_default=True, help="Sensor read noise (DN).")
+@click.option("--shot-noise", type=click.FloatRange(min=0), default=Optics.shot_noise,
+              show_default=True, help="Shot-noise variance per DN.")
+@click.option("--exposure-us", type=click.FloatRange(min=0), default=Optics.exposure_us,
+              show_default=True, help="Exposure for motion blur (µs; 0 = none).")
+@click.option("--legs", is_flag=True, help="Give the fly legs.")
+@click.option("--no-pin", is_flag=True, help="Leave out the magnetic pin.")
+@click.option("--format", "fmt", type=click.Choice(["avi", "png"]), default="avi",
+              show_default=True, help="FFV1 video or PNG folder per camera.")
+@click.option("--overwrite", is_flag=True, help="Replace an existing OUT_DIR.")
+@user_errors
+def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pulse_ms,
+             pulse_accel, image_size, read_noise, shot_noise, exposure_us, legs, no_pin, fmt,
+             overwrite):
+    """Render a synthetic three-camera movie directory with exact ground truth."""
+    from .sim.dynamics import Controller
+    from .sim.generate import GenerateOptions, generate_movie
+
+    opts = GenerateOptions(
+        scenario=scenario, frames=frames, fps=fps, seed=seed,
+        controller=Controller("pi", ki, kp_ms, delay_ms, mode), pulse_ms=pulse_ms,
+        pulse_accel=pulse_accel,
+        optics=replace(Optics(), read_noise=read_noise, shot_noise=shot_noise,
+                       exposure_us=exposure_us),
+        image_size=image_size, legs=legs, pin=not no_pin, video=fmt == "avi",
+    )
+    path = generate_movie(out_dir, opts, overwrite=overwrite)
+    click.echo(f"wrote {path}")
 
 
 def main() -> None:

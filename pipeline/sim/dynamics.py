@@ -434,7 +434,8 @@ class FlightResult:
 class _History:
     """Uniformly sampled pitch deviation (deg) and rate (deg/s), for delayed window means.
 
-    Values before the first sample are taken equal to the first sample.
+    Before the first sample the fly is taken to have been in steady flight: both quantities
+    zero (their wingbeat means on the periodic orbit it starts on).
     """
 
     def __init__(self, t0, dt, n):
@@ -451,7 +452,9 @@ class _History:
         self.n += 1
 
     def value(self, t):
-        x = min(max((t - self.t0) / self.dt, 0.0), self.n - 1)
+        if t < self.t0:
+            return np.zeros(2)
+        x = min((t - self.t0) / self.dt, self.n - 1)
         i = min(int(x), self.n - 2) if self.n > 1 else 0
         w = x - i
         return self.values[i] if self.n == 1 else (1 - w) * self.values[i] + w * self.values[i + 1]
@@ -459,7 +462,7 @@ class _History:
     def _int(self, t):
         x = (t - self.t0) / self.dt
         if x <= 0:
-            return x * self.dt * self.values[0]
+            return np.zeros(2)
         x = min(x, self.n - 1)
         i = min(int(x), max(self.n - 2, 0))
         w = x - i

@@ -1,0 +1,196 @@
+"""``hullrec generate``: a complete synthetic movie directory with exact ground truth.
+
+Writes, atomically (a temporary folder renamed at the end)::
+
+    OUT_DIR/
+      xy.avi  xz.avi  yz.avi      # or xy/ xz/ yz/ folders of PNG frames
+      movie.toml                  # fps, onset_frame, pulse_ms, notes
+      calibration.toml            # the rig
+      truth.csv                   # kinematics.csv columns, exact values (+ extras)
+      truth.json                  # every parameter that produced the movie
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import shutil
+import time
+from dataclasses import asdict, dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from calibration import write_calibration
+from calibration.io import atomic_write_text
+from calibration.synthetic import lab_rig
+
+from ..movies import FrameWriter
+from ..tables import kinematics_table
+from .dynamics import Controller, simulate
+from .flymodel import FlyModel
+from .render import Optics, Renderer
+from .scenarios import (
+    SCENARIOS,
+    flight_config,
+    flight_states,
+    max_deflection,
+    pulse_for_deflection,
+)
+
+__all__ = ["GenerateOptions", "generate_movie"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class GenerateOptions:
+    """What to generate.
+
+    Attributes
+    ----------
+    scenario : str
+        A key of :data:`pipeline.sim.scenarios.SCENARIOS`.
+    frames : int or None
+        Movie length (default: the scenario's).
+    fps : float
+    seed : int
+        Seeds the rig, the wingbeat phase at onset, the backgrounds and the noise.
+    controller : Controller
+        The simulated fly's controller (default PI, K_i 0.3, K_p 7 ms, ΔT 6 ms).
+    pulse_ms : float
+        Pulse duration.
+    pulse_accel : float or None
+        Pulse magnitude (rad/s²); default: found to give the scenario's deflection.
+    optics : Optics
+        Image formation, noise and motion blur.
+    image_size : (int, int)
+    legs, pin : bool
+    video : bool
+        FFV1 ``.avi`` per camera (default) rather than PNG folders.
+    """
+
+    scenario: str = "pitch-up"
+    frames: int | None = None
+    fps: float = 8000.0
+    seed: int = 0
+    controller: Controller = field(default_factory=Controller)
+    pulse_ms: float = 5.0
+    pulse_accel: float | None = None
+    optics: Optics = field(default_factory=Optics)
+    image_size: tuple[int, int] = (512, 512)
+    legs: bool = False
+    pin: bool = True
+    video: bool = True
+
+
+def _movie_toml(fps, onset, pulse_ms, notes):
+    lines = [f"fps = {fps!r}", f"onset_frame = {onset}", f"pulse_ms = {pulse_ms!r}",
+             f"notes = {json.dumps(notes)}"]
+    return "\n".join(lines) + "\n"
+
+
+def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
+                   overwrite: bool = False, progress: bool = True) -> Path:
+    """Simulate, render and write one movie directory; returns its path."""
+    if options.scenario not in SCENARIOS:
+        raise ValueError(f"unknown scenario {options.scenario!r} (choose from "
+                         f"{', '.join(SCENARIOS)})")
+    out = Path(out_dir)
+    if out.exists() and any(out.iterdir()) and not overwrite:
+        raise FileExistsError(f"{out}: exists and is not empty (use --overwrite)")
+    sc = SCENARIOS[options.scenario]
+    frames = options.frames or sc.frames
+    fps = options.fps
+    rng = np.random.default_rng(options.seed)
+    rig = lab_rig(seed=options.seed, size=options.image_size)
+    phase = float(rng.uniform(0, 360))
+    cfg = flight_config(sc, fps=fps, frames=frames, controller=options.controller,
+                        pulse_ms=options.pulse_ms)
+    cfg = replace(cfg, stroke=replace(cfg.stroke, phase_deg=phase))
+    t0 = time.perf_counter()
+    if sc.deflection_deg is None and options.pulse_accel is None:
+        result = simulate(cfg)
+        accel = 0.0
+    elif options.pulse_accel is not None:
+        accel = options.pulse_accel
+        result = simulate(replace(cfg, pulse=replace(cfg.pulse, accel_rad_s2=accel)))
+    else:
+        accel, result = pulse_for_deflection(cfg, sc.deflection_deg)
+    log.info("simulated the flight in %.1f s", time.perf_counter() - t0)
+
+    onset = round(sc.pre_ms * 1e-3 * fps)
+    frame_idx = np.arange(frames)
+    t_frames = (frame_idx - onset) / fps
+    # centre the fly's path in the cameras' common view
+    provisional = flight_states(result, t_frames, sc, np.zeros(3))
+    origin = -provisional.position.mean(axis=0)
+    states = flight_states(result, t_frames, sc, origin)
+
+    model = FlyModel(morphology=cfg.morphology, legs=options.legs, pin=options.pin)
+    renderer = Renderer(rig, options.optics, seed=int(rng.integers(2**31)))
+    offsets = options.optics.sample_offsets()
+
+    tmp = out.with_name(f".{out.name}.partial")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    tmp.mkdir(parents=True)
+    try:
+        writers = [FrameWriter(tmp / (f"{n}.avi" if options.video else n)) for n in rig.names]
+        t0 = time.perf_counter()
+        for i in tqdm(range(frames), desc=f"render {out.name}", unit="frame",
+                      disable=not progress):
+            sub = flight_states(result, t_frames[i] + offsets, sc, origin)
+            images = renderer.render([model.pose(sub.state(k)) for k in range(len(offsets))])
+            for w, img in zip(writers, images, strict=True):
+                w.write(img)
+        for w in writers:
+            w.close()
+        render_s = time.perf_counter() - t0
+        write_calibration(tmp / "calibration.toml", rig,
+                          comment=f"hullrec generate: lab-like rig, seed {options.seed}")
+        notes = f"hullrec generate --scenario {sc.name} --seed {options.seed}: {sc.description}"
+        atomic_write_text(tmp / "movie.toml", _movie_toml(fps, onset, options.pulse_ms, notes))
+        t_sim = result.t
+        extra = {
+            "phi_front_deg": np.interp(t_frames, t_sim, result.phi_front),
+            "pitch_torque_nNm": np.interp(t_frames, t_sim, result.torque[:, 1]) * 1e9,
+            "com_x_mm": np.interp(t_frames, t_sim, result.x) * 1e3,
+            "com_z_mm": np.interp(t_frames, t_sim, result.z) * 1e3,
+        }
+        table = kinematics_table(frame_idx, fps, onset, states.position, states.body,
+                                 states.left, states.right, extra)
+        atomic_write_text(tmp / "truth.csv", table.to_csv(index=False, float_format="%.10g"))
+        truth = {
+            "generator": "hullrec generate",
+            "scenario": asdict(sc),
+            "seed": options.seed,
+            "fps": fps,
+            "frames": frames,
+            "onset_frame": onset,
+            "pulse": {"accel_rad_s2": accel, "start_ms": 0.0, "duration_ms": options.pulse_ms,
+                      "torque_nNm": accel * cfg.morphology.pitch_inertia_kg_m2 * 1e9},
+            "max_pitch_deflection_deg": max_deflection(result) if accel else 0.0,
+            "controller": asdict(cfg.controller),
+            "settle_controller": asdict(cfg.settle_controller),
+            "pitch_ref_deg": cfg.pitch_ref_deg,
+            "stroke": asdict(result.stroke),
+            "morphology": cfg.morphology.to_dict(),
+            "fly_model": {"legs": options.legs, "pin": options.pin},
+            "origin_mm": origin.tolist(),
+            "optics": options.optics.to_dict(),
+            "cameras": [{"name": c.name, "width": c.width, "height": c.height,
+                         "dlt": c.dlt.tolist()} for c in rig.cameras],
+            "video": options.video,
+            "render_seconds": render_s,
+        }
+        atomic_write_text(tmp / "truth.json", json.dumps(truth, indent=2) + "\n")
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    if out.exists():
+        shutil.rmtree(out)
+    os.replace(tmp, out)
+    return out
