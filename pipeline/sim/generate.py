@@ -86,6 +86,10 @@ class GenerateOptions:
     video: bool = True
 
 
+def _finite_or_none(x: float):
+    return float(x) if np.isfinite(x) else None
+
+
 def _movie_toml(fps, onset, pulse_ms, notes):
     lines = [f"fps = {fps!r}", f"onset_frame = {onset}", f"pulse_ms = {pulse_ms!r}",
              f"notes = {json.dumps(notes)}"]
@@ -172,7 +176,7 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
             "onset_frame": onset,
             "pulse": {"accel_rad_s2": accel, "start_ms": 0.0, "duration_ms": options.pulse_ms,
                       "torque_nNm": accel * cfg.morphology.pitch_inertia_kg_m2 * 1e9},
-            "max_pitch_deflection_deg": max_deflection(result) if accel else 0.0,
+            "max_pitch_deflection_deg": _finite_or_none(max_deflection(result)),
             "controller": asdict(cfg.controller),
             "settle_controller": asdict(cfg.settle_controller),
             "pitch_ref_deg": cfg.pitch_ref_deg,

@@ -84,6 +84,28 @@ class Optics:
         return asdict(self)
 
 
+def _fill_convex(mask: np.ndarray, hull: np.ndarray) -> None:
+    """Set the sub-pixels of ``mask`` whose centres lie inside a convex polygon.
+
+    ``hull`` is the polygon in canvas coordinates (sub-pixel centres at integers). A sub-pixel
+    is inside when its centre is, with half-open spans along each row, so that the filled area
+    is an unbiased estimate of the polygon's area (OpenCV's polygon fill also paints the
+    boundary, which would inflate every silhouette by half a sub-pixel).
+    """
+    a = hull
+    b = np.roll(hull, -1, axis=0)
+    rows = np.arange(mask.shape[0], dtype=float)[:, None]
+    dy = b[:, 1] - a[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = a[:, 0] + (rows - a[:, 1]) * (b[:, 0] - a[:, 0]) / dy
+    lo_y, hi_y = np.minimum(a[:, 1], b[:, 1]), np.maximum(a[:, 1], b[:, 1])
+    spans = (rows >= lo_y) & (rows <= hi_y) & (dy != 0)
+    xl = np.where(spans, x, np.inf).min(axis=1)
+    xr = np.where(spans, x, -np.inf).max(axis=1)
+    cols = np.arange(mask.shape[1], dtype=float)
+    mask |= (cols >= xl[:, None]) & (cols < xr[:, None])
+
+
 def _coverage(pieces: Sequence[np.ndarray], shape, ss: int):
     """Anti-aliased coverage of the union of projected convex pieces, on its bounding box.
 
@@ -108,14 +130,14 @@ def _coverage(pieces: Sequence[np.ndarray], shape, ss: int):
     r1 = min(int(np.ceil(allv[:, 1].max())) + 2, h)
     if c1 <= c0 or r1 <= r0:
         return None
-    shift = 4
-    canvas = np.zeros(((r1 - r0) * ss, (c1 - c0) * ss), np.uint8)
+    mask = np.zeros(((r1 - r0) * ss, (c1 - c0) * ss), bool)
     for p in pieces:
         # sub-pixel k of pixel c has its centre at c0 - 0.5 + (k + 0.5) / ss
-        xy = np.round(((p - [c0, r0] + 0.5) * ss - 0.5) * (1 << shift)).astype(np.int32)
-        hull = cv2.convexHull(xy)
-        cv2.fillConvexPoly(canvas, hull, 255, lineType=cv2.LINE_8, shift=shift)
-    cov = canvas.reshape(r1 - r0, ss, c1 - c0, ss).mean(axis=(1, 3)) / 255.0
+        xy = ((p - [c0, r0] + 0.5) * ss - 0.5).astype(np.float32)
+        hull = cv2.convexHull(xy)[:, 0, :].astype(float)
+        if len(hull) >= 3:
+            _fill_convex(mask, hull)
+    cov = mask.reshape(r1 - r0, ss, c1 - c0, ss).mean(axis=(1, 3))
     return r0, c0, cov
 
 

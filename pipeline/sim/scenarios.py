@@ -78,10 +78,13 @@ SCENARIOS = {
 
 
 def max_deflection(result: FlightResult, window_ms: float = 60.0) -> float:
-    """Signed largest pitch deviation (deg) from the reference after the onset."""
+    """Signed largest pitch deviation (deg) from the reference after the onset (NaN if the
+    flight ends before it)."""
     t = result.t * 1e3
     d = result.pitch_deviation_deg()
     sel = (t >= 0) & (t <= window_ms)
+    if not sel.any():
+        return float("nan")
     i = np.argmax(np.abs(d[sel]))
     return float(d[sel][i])
 
@@ -90,9 +93,10 @@ def pulse_for_deflection(config: FlightConfig, target_deg: float, *, tol_deg: fl
                          window_ms: float = 60.0) -> tuple[float, FlightResult]:
     """Pulse magnitude (rad/s²) whose maximum deflection is ``target_deg`` (secant search).
 
-    Returns the magnitude and the flight simulated with it (up to ``config.end_ms``).
+    Returns the magnitude and the flight simulated with it (up to ``config.end_ms``, and at
+    least over the search window).
     """
-    short = replace(config, end_ms=min(config.end_ms, window_ms))
+    short = replace(config, end_ms=window_ms)
 
     def deflection(accel):
         r = simulate(replace(short, pulse=replace(config.pulse, accel_rad_s2=accel)))
@@ -110,7 +114,8 @@ def pulse_for_deflection(config: FlightConfig, target_deg: float, *, tol_deg: fl
         d1, _ = deflection(a1)
     else:
         raise ValueError(f"no pulse found giving a {target_deg}° deflection (got {d1:.1f}°)")
-    result = simulate(replace(config, pulse=replace(config.pulse, accel_rad_s2=a1)))
+    result = simulate(replace(config, pulse=replace(config.pulse, accel_rad_s2=a1),
+                              end_ms=max(config.end_ms, window_ms)))
     return a1, result
 
 
@@ -171,7 +176,7 @@ def flight_config(scenario: Scenario, *, fps: float, frames: int, controller: Co
                   pulse_ms: float = 5.0, settle_ms: float = 30.0, **kwargs) -> FlightConfig:
     """The dynamics configuration of a scenario's movie (before the pulse magnitude)."""
     pre = round(scenario.pre_ms * 1e-3 * fps) / fps * 1e3
-    end = (frames - 1) / fps * 1e3 - pre
+    end = max((frames - 1) / fps * 1e3 - pre, 0.0)
     ctrl = replace(controller, limit_deg=scenario.limit_deg
                    if scenario.limit_deg is not None else controller.limit_deg)
     return FlightConfig(controller=ctrl, settle_controller=replace(ctrl, limit_deg=None),

@@ -1,0 +1,112 @@
+"""``hullrec generate`` writes a complete, self-consistent, reproducible movie directory."""
+
+import json
+import tomllib
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from calibration import project, read_calibration
+from pipeline.cli import cli
+from pipeline.movies import iter_frames
+from pipeline.sim.generate import GenerateOptions, generate_movie
+from pipeline.tables import KINEMATICS_COLUMNS
+
+
+@pytest.fixture(scope="module")
+def pitch_up(tmp_path_factory):
+    out = tmp_path_factory.mktemp("gen") / "pitch-up"
+    generate_movie(out, GenerateOptions(scenario="pitch-up", frames=120, seed=3,
+                                        image_size=(320, 288)), progress=False)
+    return out
+
+
+def test_movie_directory_is_complete(pitch_up):
+    names = sorted(p.name for p in pitch_up.iterdir())
+    assert names == ["calibration.toml", "movie.toml", "truth.csv", "truth.json", "xy.avi",
+                     "xz.avi", "yz.avi"]
+    meta = tomllib.loads((pitch_up / "movie.toml").read_text())
+    assert meta["fps"] == 8000.0 and meta["onset_frame"] == 40 and meta["pulse_ms"] == 5.0
+    truth = pd.read_csv(pitch_up / "truth.csv")
+    assert tuple(truth.columns[:14]) == KINEMATICS_COLUMNS
+    assert len(truth) == 120
+    np.testing.assert_allclose(truth.t_ms, 1000 * (truth.frame - 40) / 8000)
+    info = json.loads((pitch_up / "truth.json").read_text())
+    for key in ("morphology", "controller", "pulse", "cameras", "optics", "seed", "stroke"):
+        assert key in info
+    assert info["controller"]["k_i"] == 0.3 and info["controller"]["delay_ms"] == 6.0
+    calib = read_calibration(pitch_up / "calibration.toml")
+    assert calib.names == ("xy", "xz", "yz")
+    for name in calib.names:
+        frames = list(iter_frames(pitch_up / f"{name}.avi"))
+        assert len(frames) == 120
+        assert frames[0].shape == (288, 320) and frames[0].dtype == np.uint8
+
+
+def test_truth_matches_the_images(pitch_up):
+    """The true body centroid projects onto the dark body in every camera and frame."""
+    truth = pd.read_csv(pitch_up / "truth.csv")
+    calib = read_calibration(pitch_up / "calibration.toml")
+    pos = truth[["x_mm", "y_mm", "z_mm"]].to_numpy()
+    for k, name in enumerate(calib.names):
+        uv = np.rint(project(calib.cameras[k].dlt, pos)).astype(int)
+        for i, frame in enumerate(iter_frames(pitch_up / f"{name}.avi")):
+            background = np.median(frame)
+            assert frame[uv[i, 1], uv[i, 0]] < 0.5 * background
+
+
+def test_truth_angles_follow_the_scenario(pitch_up):
+    truth = pd.read_csv(pitch_up / "truth.csv")
+    pre = truth.t_ms < 0
+    assert truth.body_pitch_deg[pre].mean() == pytest.approx(45, abs=2)
+    assert truth.body_pitch_deg.max() > 55  # pitched up by the pulse (truncated movie)
+    np.testing.assert_array_equal(truth.left_stroke_deg, truth.right_stroke_deg)
+    assert truth.left_stroke_deg.min() < 40 and truth.left_stroke_deg.max() > 150
+
+
+def test_generation_is_deterministic(tmp_path):
+    opts = GenerateOptions(scenario="hover", frames=12, seed=9, image_size=(256, 256),
+                           video=False)
+    a = generate_movie(tmp_path / "a", opts, progress=False)
+    b = generate_movie(tmp_path / "b", opts, progress=False)
+    assert (a / "truth.csv").read_text() == (b / "truth.csv").read_text()
+    for name in ("xy", "xz", "yz"):
+        fa, fb = list(iter_frames(a / name)), list(iter_frames(b / name))
+        assert len(fa) == 12
+        for x, y in zip(fa, fb, strict=True):
+            np.testing.assert_array_equal(x, y)
+    c = generate_movie(tmp_path / "c", GenerateOptions(scenario="hover", frames=12, seed=10,
+                                                       image_size=(256, 256), video=False),
+                       progress=False)
+    assert (a / "truth.csv").read_text() != (c / "truth.csv").read_text()
+
+
+def test_generate_cli(tmp_path):
+    out = tmp_path / "movie"
+    res = CliRunner().invoke(cli, ["generate", str(out), "--scenario", "yaw-roll", "--frames",
+                                   "8", "--pulse", "9000", "--image-size", "256x256",
+                                   "--format", "png", "--legs"])
+    assert res.exit_code == 0, res.output
+    assert len(list((out / "xz").glob("*.png"))) == 8
+    truth = pd.read_csv(out / "truth.csv")
+    assert truth.body_yaw_deg.iloc[0] == pytest.approx(125 - 400 * 0.005, abs=0.01)
+    assert truth.body_roll_deg.abs().min() > 10
+    res = CliRunner().invoke(cli, ["generate", str(out), "--frames", "8"])
+    assert res.exit_code == 1 and "exists and is not empty" in res.output
+    assert len(res.output.strip().splitlines()) == 1
+
+
+def test_simulate_cli(tmp_path):
+    out = tmp_path / "sim.csv"
+    res = CliRunner().invoke(cli, ["simulate", "--pulse", "9000", "--settle-ms", "10",
+                                   "--end-ms", "40", "-o", str(out)])
+    assert res.exit_code == 0, res.output
+    df = pd.read_csv(out)
+    assert {"t_ms", "body_pitch_deg", "phi_front_deg", "pitch_torque_nNm",
+            "controller"} <= set(df.columns)
+    assert df.body_pitch_deg.max() > 55
+    res = CliRunner().invoke(cli, ["simulate", "--pulse", "1", "--deflection", "3", "-o",
+                                   str(out)])
+    assert res.exit_code == 2
