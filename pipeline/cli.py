@@ -284,6 +284,10 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
 @click.option("--pulse", "pulse_accel", type=float, default=None,
               help="Pulse magnitude (rad/s²); default: found to give the scenario's deflection.")
 @click.option("--image-size", type=_Size(), default="512x512", show_default=True)
+@click.option("--mm-per-px", type=click.FloatRange(min=0, min_open=True), default=0.04,
+              show_default=True, help="Image scale at the centre of the volume.")
+@click.option("--pre-ms", type=click.FloatRange(min=0), default=None,
+              help="Movie time before the pulse (default: the scenario's, 5 ms).")
 @click.option("--read-noise", type=click.FloatRange(min=0), default=Optics.read_noise,
               show_default=True, help="Sensor read noise (DN).")
 @click.option("--shot-noise", type=click.FloatRange(min=0), default=Optics.shot_noise,
@@ -297,8 +301,8 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
 @click.option("--overwrite", is_flag=True, help="Replace an existing OUT_DIR.")
 @user_errors
 def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pulse_ms,
-             pulse_accel, image_size, read_noise, shot_noise, exposure_us, legs, no_pin, fmt,
-             overwrite):
+             pulse_accel, image_size, mm_per_px, pre_ms, read_noise, shot_noise, exposure_us,
+             legs, no_pin, fmt, overwrite):
     """Render a synthetic three-camera movie directory with exact ground truth."""
     from .sim.dynamics import Controller
     from .sim.generate import GenerateOptions, generate_movie
@@ -309,7 +313,8 @@ def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pu
         pulse_accel=pulse_accel,
         optics=replace(Optics(), read_noise=read_noise, shot_noise=shot_noise,
                        exposure_us=exposure_us),
-        image_size=image_size, legs=legs, pin=not no_pin, video=fmt == "avi",
+        image_size=image_size, mm_per_px=mm_per_px, pre_ms=pre_ms, legs=legs, pin=not no_pin,
+        video=fmt == "avi",
     )
     path = generate_movie(out_dir, opts, overwrite=overwrite)
     click.echo(f"wrote {path}")

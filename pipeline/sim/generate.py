@@ -67,6 +67,10 @@ class GenerateOptions:
     optics : Optics
         Image formation, noise and motion blur.
     image_size : (int, int)
+    mm_per_px : float
+        Image scale of the rig at the centre of the volume.
+    pre_ms : float or None
+        Movie time before the pulse onset (default: the scenario's).
     legs, pin : bool
     video : bool
         FFV1 ``.avi`` per camera (default) rather than PNG folders.
@@ -81,6 +85,8 @@ class GenerateOptions:
     pulse_accel: float | None = None
     optics: Optics = field(default_factory=Optics)
     image_size: tuple[int, int] = (512, 512)
+    mm_per_px: float = 0.04
+    pre_ms: float | None = None
     legs: bool = False
     pin: bool = True
     video: bool = True
@@ -106,10 +112,12 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise FileExistsError(f"{out}: exists and is not empty (use --overwrite)")
     sc = SCENARIOS[options.scenario]
+    if options.pre_ms is not None:
+        sc = replace(sc, pre_ms=options.pre_ms)
     frames = options.frames or sc.frames
     fps = options.fps
     rng = np.random.default_rng(options.seed)
-    rig = lab_rig(seed=options.seed, size=options.image_size)
+    rig = lab_rig(seed=options.seed, size=options.image_size, mm_per_px=options.mm_per_px)
     phase = float(rng.uniform(0, 360))
     cfg = flight_config(sc, fps=fps, frames=frames, controller=options.controller,
                         pulse_ms=options.pulse_ms)
