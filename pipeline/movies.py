@@ -19,7 +19,17 @@ import numpy as np
 
 from .errors import InputError
 
-__all__ = ["IMAGE_SUFFIXES", "VIDEO_SUFFIXES", "FrameWriter", "iter_frames"]
+__all__ = [
+    "IMAGE_SUFFIXES",
+    "VIDEO_SUFFIXES",
+    "CameraReader",
+    "CineReader",
+    "FolderReader",
+    "FrameWriter",
+    "VideoReader",
+    "iter_frames",
+    "open_camera",
+]
 
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp")
 VIDEO_SUFFIXES = (".avi", ".mkv", ".mov", ".mp4")
@@ -135,3 +145,205 @@ def iter_frames(path: str | os.PathLike) -> Iterator[np.ndarray]:
             yield frame
     finally:
         cap.release()
+
+
+# --------------------------------------------------------------------------------------------
+# Readers: random access and streaming, one camera at a time
+
+
+class CameraReader:
+    """One camera's frames with random access: ``len(r)``, ``r.read(i)``, ``iter(r)``.
+
+    Frames are 2D arrays (``uint8`` or ``uint16``), row 0 at the top of the image (OpenCV
+    convention), whatever the file stores. Subclasses: :class:`VideoReader`,
+    :class:`FolderReader`, :class:`CineReader`; :func:`open_camera` picks one.
+
+    Attributes
+    ----------
+    path : Path
+    n_frames : int
+    shape : (int, int)
+        ``(height, width)``.
+    dtype : numpy.dtype
+    bit_depth : int
+        Significant bits per pixel (12 for a 12-bit camera stored in 16 bits).
+    fps : float or None
+        The frame rate the file records, if it records one.
+    """
+
+    path: Path
+    n_frames: int
+    shape: tuple[int, int]
+    dtype: np.dtype
+    bit_depth: int
+    fps: float | None = None
+
+    def __len__(self) -> int:
+        return self.n_frames
+
+    def read(self, i: int) -> np.ndarray:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def __iter__(self) -> Iterator[np.ndarray]:
+        for i in range(self.n_frames):
+            yield self.read(i)
+
+    def close(self) -> None:
+        pass
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def _check(self, i: int) -> int:
+        if not 0 <= i < self.n_frames:
+            raise IndexError(f"{self.path}: frame {i} out of range 0..{self.n_frames - 1}")
+        return i
+
+    def _bad(self, i: int, what: str) -> InputError:
+        return InputError(f"{self.path}: {what} at frame {i} of {self.n_frames} "
+                          "(truncated or damaged file?)")
+
+
+class VideoReader(CameraReader):
+    """Any video OpenCV reads (FFV1/PNG-in-AVI from ``hullrec generate``, MJPEG, H.264...).
+
+    Sequential reads are fast; a jump seeks (cheap for intra-only codecs such as FFV1).
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise InputError(f"{self.path}: movie file not found")
+        self._cap = cv2.VideoCapture(str(self.path))
+        if not self._cap.isOpened():
+            raise InputError(f"{self.path}: OpenCV cannot open this video")
+        self._cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
+        self.n_frames = int(self._cap.get(cv2.CAP_PROP_FRAME_COUNT))
+        self._next = 0
+        first = self._grab(0)
+        if first is None or self.n_frames <= 0:
+            self.close()
+            raise InputError(f"{self.path}: no readable frame (empty or damaged video)")
+        self.shape, self.dtype = first.shape, first.dtype
+        self.bit_depth = 8 * first.dtype.itemsize
+        self._cache = (0, first)
+
+    def _grab(self, i: int) -> np.ndarray | None:
+        if i != self._next:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, i)
+        ok, frame = self._cap.read()
+        self._next = i + 1
+        if not ok:
+            self._next = -1
+            return None
+        if frame.ndim == 3:
+            frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        return frame
+
+    def read(self, i: int) -> np.ndarray:
+        i = self._check(int(i))
+        if self._cache[0] == i:
+            return self._cache[1]
+        frame = self._grab(i)
+        if frame is None:
+            raise self._bad(i, "cannot decode the frame")
+        if frame.shape != self.shape:
+            raise self._bad(i, f"frame size changes to {frame.shape}")
+        self._cache = (i, frame)
+        return frame
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+
+class FolderReader(CameraReader):
+    """A folder of numbered images (``.png``, ``.tif``, ``.bmp``), 8 or 16 bit."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        self.files = _numbered_images(self.path)
+        self.n_frames = len(self.files)
+        first = self.read(0)
+        self.shape, self.dtype = first.shape, first.dtype
+        self.bit_depth = 8 * first.dtype.itemsize
+
+    def read(self, i: int) -> np.ndarray:
+        i = self._check(int(i))
+        f = self.files[i]
+        img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+        if img is None:
+            raise InputError(f"{f}: unreadable image")
+        if img.ndim == 3:
+            img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
+        if hasattr(self, "shape") and img.shape != self.shape:
+            raise InputError(f"{f}: image size {img.shape} differs from the first frame's "
+                             f"{self.shape}")
+        return img
+
+
+class CineReader(CameraReader):
+    """A Phantom ``.cine`` file through pims (mono 8/16-bit and packed 10/12-bit).
+
+    Phantom stores rows bottom-up; pims returns them top-down, which is the orientation used
+    here (row 0 = top of the image as the camera software shows it). ``bit_depth`` is the
+    camera's real bit depth (``RealBPP``), e.g. 12 for 12-bit data in 16-bit words. Pinned by
+    a test on a real file.
+    """
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise InputError(f"{self.path}: movie file not found")
+        try:
+            import pims
+        except ImportError:
+            raise InputError(f"{self.path}: reading .cine needs pims "
+                             "(pip install 'hullrec[cine]')") from None
+        try:
+            self._cine = pims.Cine(str(self.path))
+            self.n_frames = len(self._cine)
+            w, h = self._cine.frame_shape
+            setup = self._cine.setup_fields_dict
+        except Exception as exc:  # pims raises bare errors on damaged headers
+            raise InputError(f"{self.path}: not a readable Phantom .cine ({exc})") from None
+        if self.n_frames <= 0:
+            raise InputError(f"{self.path}: the .cine holds no frames")
+        self.shape = (int(h), int(w))
+        self.dtype = np.dtype(self._cine.pixel_type)
+        self.bit_depth = int(setup.get("real_bpp") or 8 * self.dtype.itemsize)
+        rate = float(setup.get("frame_rate") or 0)
+        self.fps = rate if rate > 0 else None
+        first = self.read(0)
+        if first.ndim != 2:
+            raise InputError(f"{self.path}: colour .cine files are not supported")
+
+    def read(self, i: int) -> np.ndarray:
+        i = self._check(int(i))
+        try:
+            frame = np.asarray(self._cine.get_frame(i))
+        except Exception as exc:
+            raise self._bad(i, f"cannot read the frame ({exc})") from None
+        if frame.shape != self.shape:
+            raise self._bad(i, f"frame has shape {frame.shape}")
+        return frame
+
+    def close(self) -> None:
+        cine = getattr(self, "_cine", None)
+        if cine is not None:
+            cine.close()
+            self._cine = None
+
+
+def open_camera(path: str | os.PathLike) -> CameraReader:
+    """Open one camera's movie: ``.cine``, a video file, or a folder of numbered images."""
+    path = Path(path)
+    if path.is_dir():
+        return FolderReader(path)
+    if path.suffix.lower() == ".cine":
+        return CineReader(path)
+    return VideoReader(path)

@@ -26,10 +26,12 @@ from hullrec.morphology import Morphology
 __all__ = ["FlyModel", "FlyState", "PosedPart"]
 
 # Ellipsoids for a 2.4 mm fly: (centre, semi-axes) in body coordinates before centring (mm).
+# The centres are placed so that the long principal axis of the body volume is exactly x_b
+# (within 0.001°): x_b is the body's long axis, as a reconstruction measures it.
 _BODY_PARTS = {
-    "head": ((0.98, 0.0, 0.12), (0.22, 0.30, 0.25)),
-    "thorax": ((0.42, 0.0, 0.20), (0.48, 0.39, 0.45)),
-    "abdomen": ((-0.52, 0.0, 0.0), (0.68, 0.33, 0.31)),
+    "head": ((0.971, 0.0, -0.018), (0.22, 0.30, 0.25)),
+    "thorax": ((0.43, 0.0, 0.147), (0.48, 0.39, 0.45)),
+    "abdomen": ((-0.53, 0.0, 0.094), (0.68, 0.33, 0.31)),
 }
 _LEGS = [  # (root x, root y) on the ventral thorax, direction (x, y, z) in body coordinates
     (0.62, 0.10, (0.5, 0.5, -1.0)), (0.40, 0.12, (0.0, 0.6, -1.0)), (0.18, 0.10, (-0.6, 0.5, -1.0)),

@@ -1,0 +1,94 @@
+"""Settings of the reconstruction, as one frozen dataclass (loaded from TOML by the pipeline)."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, fields
+
+__all__ = ["ReconstructionConfig"]
+
+
+@dataclass(frozen=True)
+class ReconstructionConfig:
+    """Reconstruction settings; defaults follow REFERENCE.md (the lab's pipeline).
+
+    Attributes
+    ----------
+    voxel_mm : float
+        Final voxel size (50 µm, as in the paper).
+    cube_half_mm : float
+        Half-side of the carved cube around the fly (must reach the wing tips and pin tip).
+    levels : int
+        Levels of the coarse-to-fine carve.
+    background_frames : int
+        Frames sampled through the movie for the background and the contrast levels.
+    background_percentile : float
+    full_fraction : float
+        Full-silhouette threshold as a fraction of the wing contrast.
+    pin_open_mm : float
+        Features thinner than this are opened out of the body silhouette (the pin is 0.15 mm).
+    near_voxels : int
+        Voxels within this distance of the body or pin belong to no wing.
+    tip_fraction : float
+        Farthest fraction of a wing's voxels averaged into its tip.
+    min_wing_fraction : float
+        A wing with fewer voxels than this fraction of its movie median is not measured.
+    min_span_fraction : float
+        Nor is a wing whose tip is nearer its hinge than this fraction of the median span (a
+        wing seen edge-on by a camera vanishes from that silhouette, and from the hull).
+    chord_ratio : float
+        Maximum chord over span of the wing model used to fit the wing's rotation to the
+        silhouettes (Drosophila: 0.7 / 2.5 mm).
+    leading_edge_fraction : float
+        Share of the chord ahead of the span axis in that model.
+    hinge_frames : int
+        Sampled frames used to locate the wing hinges.
+    hampel_window, hampel_sigmas : int, float
+        Outlier rejection (frames each side, threshold in robust SDs).
+    max_gap_frames : int
+        Gaps up to this long are interpolated (and flagged); longer ones stay NaN.
+    body_cutoff_hz, roll_cutoff_hz : float
+        Zero-phase low-pass cut-offs of body position and angles, and of roll.
+    wing_window_ms : float
+        Savitzky-Golay window (zero phase) of the wing angles.
+    wing_polyorder : int
+    """
+
+    voxel_mm: float = 0.05
+    cube_half_mm: float = 3.6
+    levels: int = 5
+    background_frames: int = 48
+    background_percentile: float = 90.0
+    full_fraction: float = 0.5
+    pin_open_mm: float = 0.3
+    near_voxels: int = 2
+    tip_fraction: float = 0.03
+    min_wing_fraction: float = 0.4
+    min_span_fraction: float = 0.85
+    chord_ratio: float = 0.28
+    leading_edge_fraction: float = 0.4
+    hinge_frames: int = 24
+    hampel_window: int = 7
+    hampel_sigmas: float = 4.0
+    max_gap_frames: int = 8
+    body_cutoff_hz: float = 400.0
+    roll_cutoff_hz: float = 200.0
+    wing_window_ms: float = 1.0
+    wing_polyorder: int = 2
+
+    def __post_init__(self):
+        for f in fields(self):
+            v = getattr(self, f.name)
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                raise ValueError(f"{f.name} must be a number, got {v!r}")
+            if f.type == "int" and v != int(v):
+                raise ValueError(f"{f.name} must be an integer, got {v!r}")
+            if v < 0 or (v == 0 and f.name not in ("near_voxels", "min_wing_fraction",
+                                                   "max_gap_frames", "hampel_sigmas")):
+                raise ValueError(f"{f.name} must be positive, got {v!r}")
+        if self.levels < 1 or self.levels > 8:
+            raise ValueError(f"levels must be 1..8, got {self.levels}")
+        if not 50 <= self.background_percentile < 100:
+            raise ValueError("background_percentile must be in [50, 100)")
+
+    def to_dict(self) -> dict:
+        return asdict(self)

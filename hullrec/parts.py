@@ -1,0 +1,351 @@
+"""Parts of one frame's hull: body, pin, and the wings on either side of the sagittal plane.
+
+Per frame (pure geometry, lab frame, mm):
+
+- **body**: voxels inside every body silhouette (the pin and legs were opened away in 2D);
+  centroid, and long axis from the 2D silhouettes' axes (:func:`silhouette_axis`; head and
+  tail are resolved over time, in :mod:`hullrec.track`);
+- **pin**: voxels inside every dark silhouette but not the body, away from the body surface;
+  the largest connected group. It lies in the sagittal plane on the dorsal side, which gives
+  the body's roll;
+- **wings**: the remaining voxels, away from the body and pin, split by the sagittal plane
+  (spanned by the long axis and the pin's direction; without a pin, by the plane the wing
+  voxels are most evenly spread across). For each side: tip (mean of the farthest voxels),
+  principal axis, root (the voxels nearest the hinge end), chord direction (the longest
+  voxel pair across the span in the outer part of the wing, as the lab's pipeline did), voxel
+  count.
+
+Sides are labelled ``a``/``b`` by the sign of ``n_sag``; which one is left follows once head
+and tail are known (``y_b = z_b × x_b``).
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from scipy import ndimage
+
+from .carve import Hull
+
+__all__ = ["FrameParts", "WingPart", "measure_parts", "silhouette_axis", "silhouette_pin"]
+
+NAN3 = np.full(3, np.nan)
+
+
+@dataclass(frozen=True)
+class WingPart:
+    """One wing's voxels summarised (lab frame, mm; unit vectors).
+
+    ``score`` is the silhouette fit of the chord (0..1, :mod:`hullrec.wingfit`), NaN when the
+    chord comes from the hull alone.
+    """
+
+    count: int
+    tip: np.ndarray
+    axis: np.ndarray
+    root: np.ndarray
+    chord: np.ndarray
+    points: np.ndarray | None = None
+    score: float = float("nan")
+
+    @classmethod
+    def missing(cls, count: int = 0) -> WingPart:
+        return cls(count, NAN3, NAN3, NAN3, NAN3)
+
+
+@dataclass(frozen=True)
+class FrameParts:
+    """The measured parts of one frame.
+
+    Attributes
+    ----------
+    centroid : numpy.ndarray, shape (3,)
+        Body centroid (mm).
+    axis : numpy.ndarray, shape (3,)
+        Unit long axis, sign arbitrary (see :mod:`hullrec.track`).
+    sag_normal : numpy.ndarray, shape (3,)
+        Unit normal of the sagittal plane; side ``a`` is the positive side.
+    dorsal : numpy.ndarray, shape (3,)
+        Unit dorsal direction (⊥ axis), from the pin (or the wing roots without a pin).
+    pin_found : bool
+    body_count, pin_count : int
+    a, b : WingPart
+    """
+
+    centroid: np.ndarray
+    axis: np.ndarray
+    sag_normal: np.ndarray
+    dorsal: np.ndarray
+    pin_found: bool
+    body_count: int
+    pin_count: int
+    a: WingPart
+    b: WingPart
+
+    @classmethod
+    def missing(cls) -> FrameParts:
+        return cls(NAN3, NAN3, NAN3, NAN3, False, 0, 0, WingPart.missing(), WingPart.missing())
+
+
+def _unit(v):
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else np.full(3, np.nan)
+
+
+def _near(query: np.ndarray, ref: np.ndarray, shape, radius: int) -> np.ndarray:
+    """Whether each query voxel index lies within ``radius`` voxels of a reference voxel."""
+    if not len(ref) or not len(query):
+        return np.zeros(len(query), bool)
+    shape = np.asarray(shape, np.int64) + 2 * radius
+    flat = np.zeros(int(np.prod(shape)), bool)
+    strides = np.array([shape[1] * shape[2], shape[2], 1], np.int64)
+    flat[(ref.astype(np.int64) + radius) @ strides] = True
+    r = np.arange(-radius, radius + 1)
+    off = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
+    off = off[np.sum(off**2, 1) <= radius**2 + 1e-9]
+    q = (query.astype(np.int64) + radius) @ strides
+    hit = np.zeros(len(query), bool)
+    for o in off @ strides:
+        hit |= flat[q + o]
+    return hit
+
+
+def _largest_group(index: np.ndarray) -> np.ndarray:
+    """Mask of the largest 26-connected group of voxel indices."""
+    if len(index) < 2:
+        return np.ones(len(index), bool)
+    lo = index.min(0)
+    ext = index.max(0) - lo + 1
+    grid = np.zeros(ext, bool)
+    local = index - lo
+    grid[tuple(local.T)] = True
+    labels, n = ndimage.label(grid, structure=np.ones((3, 3, 3)))
+    if n <= 1:
+        return np.ones(len(index), bool)
+    lab = labels[tuple(local.T)]
+    return lab == np.argmax(np.bincount(lab)[1:]) + 1
+
+
+def _wing(points: np.ndarray, centroid: np.ndarray, *, tip_fraction: float,
+          min_count: int, keep_points: bool) -> WingPart:
+    n = len(points)
+    if n < min_count:
+        return WingPart.missing(n)
+    d = points - centroid
+    r = np.linalg.norm(d, axis=1)
+    k = max(3, round(tip_fraction * n))
+    far = np.argpartition(r, n - k)[n - k:]
+    tip = points[far].mean(0)
+    mean = points.mean(0)
+    q = points - mean
+    _w, v = np.linalg.eigh(q.T @ q)
+    axis = v[:, 2]
+    if np.dot(tip - mean, axis) < 0:
+        axis = -axis
+    t = q @ axis
+    near = np.argpartition(t, k)[:k]
+    root = points[near].mean(0)
+    span = _unit(tip - root)
+    return WingPart(n, tip, axis, root, _chord(points, root, span),
+                    points if keep_points else None)
+
+
+def _chord(points: np.ndarray, root: np.ndarray, span: np.ndarray, slices: int = 4,
+           band=(0.35, 0.85)) -> np.ndarray:
+    """Chord direction (unit, sign arbitrary): the longest pair of voxels across the span.
+
+    In slices across the span over the outer part of the wing, the farthest pair of voxels
+    (in the plane normal to the span) spans the chord: a hull of a thin wing is puffed up in
+    thickness, but its extreme points are the leading and trailing edges. Slice directions are
+    averaged as axes (doubled angles), weighted by their lengths.
+    """
+    q = points - root
+    t = q @ span
+    lo, hi = t.min(), t.max()
+    edges = lo + (hi - lo) * np.linspace(band[0], band[1], slices + 1)
+    acc = np.zeros((3, 3))
+    for a, b in itertools.pairwise(edges):
+        sel = (t >= a) & (t < b)
+        if sel.sum() < 3:
+            continue
+        p = q[sel] - np.outer(t[sel], span)
+        if len(p) > 400:
+            p = p[:: len(p) // 400 + 1]
+        d2 = np.sum((p[:, None] - p[None]) ** 2, -1)
+        i, j = np.unravel_index(np.argmax(d2), d2.shape)
+        v = p[i] - p[j]
+        acc += np.outer(v, v)
+    if not acc.any():
+        return NAN3.copy()
+    _w, vec = np.linalg.eigh(acc)
+    c = vec[:, 2]
+    return _unit(c - np.dot(c, span) * span)
+
+
+def silhouette_axis(projections: np.ndarray, masks) -> np.ndarray:
+    """Long body axis (unit, sign arbitrary) from the principal axes of 2D body silhouettes.
+
+    Each camera's silhouette axis (the line through its centroid along its major axis)
+    back-projects to a plane that holds the 3D axis; the axis is the direction closest to all
+    planes, each weighted by its silhouette's elongation (a view along the axis says nothing).
+    Unlike the principal axis of the voxel hull, this is not biased by the hull's excess
+    volume, which depends on how the body sits relative to the cameras.
+
+    Parameters
+    ----------
+    projections : numpy.ndarray, shape (n_cams, 3, 4)
+    masks : sequence of numpy.ndarray, shape (H, W)
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        NaN when fewer than two views have an elongated silhouette.
+    """
+    rows = []
+    for p, m in zip(projections, masks, strict=True):
+        mo = cv2.moments(m, binaryImage=True)
+        if mo["m00"] < 10:
+            continue
+        cx, cy = mo["m10"] / mo["m00"], mo["m01"] / mo["m00"]
+        cov = np.array([[mo["mu20"], mo["mu11"]], [mo["mu11"], mo["mu02"]]]) / mo["m00"]
+        w, v = np.linalg.eigh(cov)
+        rows.append(_plane_of_line(p, (cx, cy), v[:, 1]) * (w[1] - w[0]) / (w[1] + w[0]))
+    rows = np.array(rows)
+    if len(rows) < 2 or np.sum(np.linalg.norm(rows, axis=1) > 0.05) < 2:
+        return NAN3.copy()
+    return np.linalg.svd(rows)[2][-1]
+
+
+def _plane_of_line(p: np.ndarray, centre, direction) -> np.ndarray:
+    """Unit normal of the plane through a camera centre and an image line."""
+    cx, cy = centre
+    line = np.cross([cx, cy, 1.0], [cx + direction[0], cy + direction[1], 1.0])
+    plane = p.T @ line
+    return plane[:3] / np.linalg.norm(plane[:3])
+
+
+def silhouette_pin(projections: np.ndarray, dark, body, *, margin_px: int = 3,
+                   min_px: int = 12) -> np.ndarray:
+    """Direction of the pin (unit, sign arbitrary) from its 2D images.
+
+    In each camera the pin is the part of the dark silhouette outside the (dilated) body
+    silhouette; its principal line back-projects to a plane holding the 3D pin, and the pin's
+    direction is the one closest to all planes (weighted by the visible length). A hull of a
+    0.15 mm pin is a few voxels thick and its excess volume is lopsided; the 2D lines are
+    sharp, and their directions are all that the roll needs.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        NaN when fewer than two cameras see the pin clear of the body.
+    """
+    rows = []
+    for p, d, b in zip(projections, dark, body, strict=True):
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+        pin = d & (1 - cv2.dilate(b, k))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(pin, connectivity=8)
+        if n < 2:
+            continue
+        j = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+        if stats[j, cv2.CC_STAT_AREA] < min_px:
+            continue
+        x0, y0, w, h = stats[j, :4]
+        ys, xs = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == j)
+        pts = np.column_stack([xs + x0, ys + y0]).astype(float)
+        m = pts.mean(0)
+        q = pts - m
+        ev, evec = np.linalg.eigh(q.T @ q / len(q))
+        length = np.sqrt(12 * ev[1])  # a uniform segment of length L has variance L²/12
+        if ev[1] < 4 * ev[0] + 1e-9:  # a blob, not a line
+            continue
+        rows.append(_plane_of_line(p, m, evec[:, 1]) * length)
+    if len(rows) < 2:
+        return NAN3.copy()
+    return np.linalg.svd(np.array(rows))[2][-1]
+
+
+def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
+                  pin_direction: np.ndarray | None = None, near_voxels: int = 2,
+                  min_body_voxels: int = 50,
+                  min_pin_voxels: int = 12, min_wing_voxels: int = 30,
+                  tip_fraction: float = 0.03, keep_points: bool = False) -> FrameParts:
+    """Body, pin and wings of one hull (see the module notes).
+
+    Parameters
+    ----------
+    hull : Hull
+    axis : numpy.ndarray, shape (3,), optional
+        Long body axis measured otherwise (e.g. :func:`silhouette_axis`); default the
+        principal axis of the body voxels.
+    pin_direction : numpy.ndarray, shape (3,), optional
+        The pin's direction measured otherwise (:func:`silhouette_pin`); default the direction
+        from the body centroid to the pin voxels. The pin voxels still give its dorsal sign.
+    near_voxels : int
+        Voxels within this distance of the body (or pin) belong to neither wing.
+    min_body_voxels, min_pin_voxels, min_wing_voxels : int
+        Below these counts a part is not measured.
+    tip_fraction : float
+        Fraction of a wing's voxels, the farthest from the body centroid, averaged for the tip.
+    keep_points : bool
+        Keep each wing's voxel centres (for hull export and debugging).
+    """
+    body = hull.body
+    if body.sum() < min_body_voxels:
+        return FrameParts.missing()
+    bidx = hull.index[body]
+    grp = _largest_group(bidx)
+    bpts = hull.points[body][grp]
+    bidx = bidx[grp]
+    centroid = bpts.mean(0)
+    q = bpts - centroid
+    if axis is None or not np.isfinite(axis).all():
+        _, v = np.linalg.eigh(q.T @ q)
+        axis = v[:, 2]
+
+    rest = ~body
+    near_body = np.zeros(len(hull), bool)
+    near_body[rest] = _near(hull.index[rest], bidx, hull.shape, near_voxels)
+    pin_sel = np.flatnonzero(hull.dark & rest & ~near_body)
+    if len(pin_sel) >= min_pin_voxels:
+        pin_sel = pin_sel[_largest_group(hull.index[pin_sel])]
+    pin_pts, pin_idx = hull.points[pin_sel], hull.index[pin_sel]
+    pin_found = len(pin_pts) >= min_pin_voxels
+    # wing voxels seen against the body in every view are dark too: only the pin is left out
+    wing_sel = rest & ~near_body
+    if pin_found:
+        wing_sel[pin_sel] = False
+        wing_sel &= ~_near(hull.index, pin_idx, hull.shape, near_voxels)
+    wpts = hull.points[wing_sel]
+    d = wpts - centroid
+    d_perp = d - np.outer(d @ axis, axis)
+
+    if pin_found:
+        p = pin_pts.mean(0) - centroid
+        dorsal = _unit(p - np.dot(p, axis) * axis)
+        if pin_direction is not None and np.isfinite(pin_direction).all():
+            e = pin_direction - np.dot(pin_direction, axis) * axis
+            if np.linalg.norm(e) > 0.5:  # the pin is well away from the body axis
+                e = _unit(e)
+                dorsal = e if np.dot(e, dorsal) > 0 else -e
+        normal = _unit(np.cross(dorsal, axis))
+    elif len(wpts) >= 2 * min_wing_voxels:
+        # the wings spread to both sides: lateral = principal direction across the axis
+        _, v2 = np.linalg.eigh(d_perp.T @ d_perp)
+        normal = v2[:, 2]
+        dorsal = _unit(np.cross(axis, normal))
+    else:
+        return FrameParts(centroid, axis, NAN3, NAN3, False, len(bpts), 0,
+                          WingPart.missing(len(wpts)), WingPart.missing(0))
+    side = d @ normal
+    parts = [_wing(wpts[sel], centroid, tip_fraction=tip_fraction, min_count=min_wing_voxels,
+                   keep_points=keep_points) for sel in (side > 0, side <= 0)]
+    if not pin_found:
+        # hinges are dorsal: the wing roots decide the dorsal sign
+        roots = [w.root for w in parts if np.isfinite(w.root).all()]
+        if roots and np.mean([np.dot(r - centroid, dorsal) for r in roots]) < 0:
+            dorsal = -dorsal
+    return FrameParts(centroid, axis, normal, dorsal, pin_found, len(bpts), len(pin_pts),
+                      parts[0], parts[1])

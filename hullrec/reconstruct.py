@@ -1,0 +1,334 @@
+"""One frame set to one set of measured parts: track → segment → carve → parts.
+
+:class:`FrameReconstructor` holds what is fixed for a movie (level cameras, one
+:class:`~hullrec.segment.Segmenter` per camera, settings); calling it on the frames of one
+instant returns :class:`~hullrec.parts.FrameParts` in the gravity-aligned lab frame.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+
+import cv2
+import numpy as np
+
+from calibration import Calibration, to_z_up, triangulate
+
+from .carve import Hull, _scale, carve, projection_matrices
+from .config import ReconstructionConfig
+from .parts import FrameParts, measure_parts, silhouette_axis, silhouette_pin
+from .segment import (
+    BackgroundError,
+    Segmenter,
+    Silhouettes,
+    estimate_background,
+    fit_segmenter,
+    segment,
+)
+from .track import fit_hinge
+from .wingfit import fit_chord
+
+__all__ = [
+    "FrameReconstructor",
+    "FrameResult",
+    "body_rotation_of",
+    "fit_hinges",
+    "fit_reconstructor",
+    "locate_fly",
+    "orient_axis",
+    "wing_side",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class FrameResult:
+    """What one frame set gives: the parts, and what went wrong if they are missing.
+
+    ``status`` is ``"ok"``, ``"no-fly"`` (not found in some camera), ``"edge"`` (the body
+    touches an image border), or ``"no-body"`` (carving left no body).
+    """
+
+    parts: FrameParts
+    status: str
+    centre: np.ndarray
+    hull: Hull | None = None
+    silhouettes: list[Silhouettes] | None = None
+
+
+def _dark_centroid(frame: np.ndarray, seg: Segmenter) -> tuple[np.ndarray, bool] | None:
+    """Centroid (u, v) of the largest dark blob, and whether it touches the border."""
+    g = seg.gain(frame)
+    dark = (frame < g * seg._dark).astype(np.uint8)
+    n, _labels, stats, cents = cv2.connectedComponentsWithStats(dark, connectivity=8)
+    if n < 2:
+        return None
+    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[k, cv2.CC_STAT_AREA] < 6:
+        return None
+    x, y, w, h = stats[k, :4]
+    H, W = frame.shape
+    edge = x <= 0 or y <= 0 or x + w >= W or y + h >= H
+    return cents[k], edge
+
+
+def locate_fly(p: np.ndarray, frames: Sequence[np.ndarray], segs: Sequence[Segmenter]):
+    """Triangulated centre of the dark blobs (mm, lab frame), or None; plus a border flag."""
+    uv = np.full((len(frames), 1, 2), np.nan)
+    edge = False
+    for c, (f, s) in enumerate(zip(frames, segs, strict=True)):
+        r = _dark_centroid(f, s)
+        if r is None:
+            return None, False
+        uv[c, 0], e = r
+        edge |= e
+    tri = triangulate(p, uv, refine=False)
+    x = tri.points[0]
+    return (x if np.isfinite(x).all() else None), edge
+
+
+@dataclass(frozen=True, eq=False)
+class FrameReconstructor:
+    """Per-movie state of the per-frame chain.
+
+    Attributes
+    ----------
+    projections : numpy.ndarray, shape (n_cams, 3, 4)
+        Cameras in the gravity-aligned lab frame (OpenCV pixels).
+    R_up : numpy.ndarray, shape (3, 3)
+        ``X_lab = R_up @ X_calibration``.
+    segmenters : tuple of Segmenter
+    config : ReconstructionConfig
+    names : tuple of str
+    hinges : dict of str to numpy.ndarray, optional
+        Wing hinges in body coordinates (mm from the body centroid); with them each wing's
+        rotation is fitted to the silhouettes.
+    """
+
+    projections: np.ndarray
+    R_up: np.ndarray
+    segmenters: tuple[Segmenter, ...]
+    config: ReconstructionConfig
+    names: tuple[str, ...]
+    hinges: dict | None = None
+
+    def silhouettes(self, frames, centre) -> list[Silhouettes]:
+        cfg = self.config
+        half = cfg.cube_half_mm
+        corners = centre + half * np.array([[i, j, k] for i in (-1, 1) for j in (-1, 1)
+                                            for k in (-1, 1)])
+        out = []
+        for p, f, s in zip(self.projections, frames, self.segmenters, strict=True):
+            h = corners @ p[:, :3].T + p[:, 3]
+            u, v = h[:, 0] / h[:, 2], h[:, 1] / h[:, 2]
+            H, W = f.shape
+            r0, r1 = int(max(0, np.floor(v.min()) - 2)), int(min(H, np.ceil(v.max()) + 3))
+            c0, c1 = int(max(0, np.floor(u.min()) - 2)), int(min(W, np.ceil(u.max()) + 3))
+            out.append(segment(f, s, roi=(r0, max(r0, r1), c0, max(c0, c1))))
+        return out
+
+    def __call__(self, frames: Sequence[np.ndarray], *, prev_axis: np.ndarray | None = None,
+                 keep_hull: bool = False, keep_points: bool = False,
+                 keep_silhouettes: bool = False) -> FrameResult:
+        """Reconstruct one frame set (one 2D frame per camera, calibration order).
+
+        Parameters
+        ----------
+        frames : sequence of numpy.ndarray, shape (H, W)
+        prev_axis : numpy.ndarray, shape (3,), optional
+            The previous frame's signed body axis: the new axis takes the sign nearest to it
+            (head and tail by continuity). Without it the wing roots decide (they are anterior
+            of the body centroid).
+        keep_hull, keep_points, keep_silhouettes : bool
+            Keep the hull, the wing voxels, the silhouettes in the result.
+        """
+        centre, edge = locate_fly(self.projections, frames, self.segmenters)
+        if centre is None:
+            return FrameResult(FrameParts.missing(), "no-fly", np.full(3, np.nan))
+        if edge:
+            return FrameResult(FrameParts.missing(), "edge", centre)
+        sil = self.silhouettes(frames, centre)
+        cfg = self.config
+        full, dark, body = ([s.full for s in sil], [s.dark for s in sil],
+                            [s.body for s in sil])
+        hull = carve(self.projections, full, centre=centre, half_size_mm=cfg.cube_half_mm,
+                     voxel_mm=cfg.voxel_mm, levels=cfg.levels, dark=dark, body=body)
+        axis = silhouette_axis(self.projections, body)
+        pin = silhouette_pin(self.projections, dark, body,
+                             margin_px=max(1, max(s.open_px for s in self.segmenters) // 2))
+        parts = measure_parts(hull, axis=axis, pin_direction=pin, near_voxels=cfg.near_voxels,
+                              tip_fraction=cfg.tip_fraction, keep_points=keep_points)
+        if not np.isfinite(parts.centroid).all():
+            return FrameResult(parts, "no-body", centre, hull if keep_hull else None)
+        parts = replace(parts, axis=orient_axis(parts, prev_axis))
+        if self.hinges is not None:
+            parts = self.fit_wings(parts, full, dark)
+        return FrameResult(parts, "ok", centre, hull if keep_hull else None,
+                           sil if keep_silhouettes else None)
+
+    def fit_wings(self, parts: FrameParts, full, dark) -> FrameParts:
+        """Fit each wing's rotation about its span (hinge → hull tip) to the silhouettes."""
+        rot = body_rotation_of(parts)
+        if not np.isfinite(rot).all():
+            return parts
+        out = {}
+        for key in ("a", "b"):
+            w = getattr(parts, key)
+            side = wing_side(parts, key, rot)
+            if side is None or not np.isfinite(w.tip).all():
+                out[key] = w
+                continue
+            hinge = parts.centroid + rot @ self.hinges[side]
+            c, score = fit_chord(self.projections, full, dark, hinge, w.tip,
+                                 chord_ratio=self.config.chord_ratio,
+                                 leading_edge_fraction=self.config.leading_edge_fraction)
+            out[key] = replace(w, chord=c, score=score) if np.isfinite(c).all() else w
+        return replace(parts, a=out["a"], b=out["b"])
+
+
+def orient_axis(parts: FrameParts, prev_axis: np.ndarray | None = None) -> np.ndarray:
+    """The body axis signed tail → head: by continuity, else by the wing roots."""
+    a = parts.axis
+    if prev_axis is not None and np.isfinite(prev_axis).all():
+        return a if np.dot(a, prev_axis) >= 0 else -a
+    votes = [np.dot(w.root - parts.centroid, a) for w in (parts.a, parts.b)
+             if np.isfinite(w.root).all()]
+    return -a if votes and np.mean(votes) < 0 else a
+
+
+def body_rotation_of(parts: FrameParts) -> np.ndarray:
+    """``[x_b, y_b, z_b]`` (columns) from a signed axis and the dorsal direction."""
+    x = parts.axis
+    z = parts.dorsal - np.dot(parts.dorsal, x) * x
+    n = np.linalg.norm(z)
+    if not np.isfinite(n) or n < 1e-9:
+        return np.full((3, 3), np.nan)
+    z = z / n
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def wing_side(parts: FrameParts, key: str, rot: np.ndarray) -> str | None:
+    """``"left"`` or ``"right"`` for wing part ``key`` (``"a"`` is on the +sag_normal side)."""
+    d = np.dot(parts.sag_normal, rot[:, 1])
+    if not np.isfinite(d):
+        return None
+    a_left = d > 0
+    return "left" if (key == "a") == a_left else "right"
+
+
+def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02, 0.01)) -> np.ndarray:
+    """Coordinate search of the hinge (body coordinates) that maximises ``score``."""
+    h, best = h0.copy(), score(h0)
+    for step in steps:
+        for _ in range(6):
+            trials = [h + sgn * step * e for e in np.eye(3) for sgn in (1, -1)]
+            vals = [score(t) for t in trials]
+            k = int(np.argmax(vals))
+            if vals[k] <= best:
+                break
+            h, best = trials[k], vals[k]
+    return h
+
+
+def fit_hinges(recon: FrameReconstructor, samples: list) -> dict:
+    """Wing hinges in body coordinates from sampled frame sets.
+
+    First the point nearest to all the hull's span lines (tip along the wing's axis), then a
+    coordinate search that maximises how well the wing model, turned about the span from that
+    hinge to the hull tip, fits the silhouettes (:func:`hullrec.wingfit.fit_chord`).
+    """
+    per_side = {"left": [], "right": []}
+    for r in samples:
+        p = r.parts
+        rot = body_rotation_of(p)
+        if not np.isfinite(rot).all():
+            continue
+        for key in ("a", "b"):
+            w = getattr(p, key)
+            side = wing_side(p, key, rot)
+            if side is None or not np.isfinite(w.tip).all():
+                continue
+            per_side[side].append((p.centroid, rot, w, r.silhouettes))
+    hinges = {}
+    for side, items in per_side.items():
+        if len(items) < 3:
+            raise BackgroundError(f"the {side} wing was found in too few frames "
+                                  f"({len(items)}) to locate its hinge")
+        tips = np.array([rot.T @ (w.tip - c) for c, rot, w, _ in items])
+        dirs = np.array([rot.T @ w.axis for c, rot, w, _ in items])
+        h0 = fit_hinge(tips, dirs)
+        if not np.isfinite(h0).all():
+            h0 = np.median([rot.T @ (w.root - c) for c, rot, w, _ in items], axis=0)
+        cfg = recon.config
+
+        def score(h, items=items, cfg=cfg):
+            total = 0.0
+            for c, rot, w, sil in items:
+                _, sc = fit_chord(recon.projections, [s.full for s in sil],
+                                  [s.dark for s in sil], c + rot @ h, w.tip,
+                                  chord_ratio=cfg.chord_ratio,
+                                  leading_edge_fraction=cfg.leading_edge_fraction,
+                                  coarse_deg=10.0, fine_deg=2.0)
+                total += sc
+            return total / len(items)
+
+        hinges[side] = _refine_hinge(h0, score)
+    return hinges
+
+
+def _sample_indices(n: int, k: int) -> np.ndarray:
+    return np.unique(np.linspace(0, n - 1, min(n, k)).round().astype(int))
+
+
+def fit_reconstructor(calibration: Calibration, read, n_frames: int,
+                      config: ReconstructionConfig | None = None) -> FrameReconstructor:
+    """Fit the per-movie models (backgrounds, contrast levels, pin opening) from the movie.
+
+    Parameters
+    ----------
+    calibration : Calibration
+        Cameras in calibration order (any frame; ``up`` is used to level it).
+    read : callable
+        ``read(i)`` returns frame ``i`` of every camera (a list of 2D arrays).
+    n_frames : int
+    config : ReconstructionConfig, optional
+
+    Raises
+    ------
+    segment.BackgroundError
+        No fly in some camera (the message names it).
+    """
+    cfg = config or ReconstructionConfig()
+    level, r_up = to_z_up(calibration)
+    p = projection_matrices(level.dlt)
+    idx = _sample_indices(n_frames, cfg.background_frames)
+    stacks = [[] for _ in calibration.cameras]
+    for i in idx:
+        for c, f in enumerate(read(int(i))):
+            stacks[c].append(f)
+    segs = []
+    for c, cam in enumerate(calibration.cameras):
+        frames = np.stack(stacks[c])
+        bg = estimate_background(frames, cfg.background_percentile)
+        segs.append(fit_segmenter(frames, bg, open_px=0, full_fraction=cfg.full_fraction,
+                                  name=cam.name))
+    # pin-opening disk from the image scale at the fly
+    centres = []
+    for i in range(len(idx)):
+        x, _ = locate_fly(p, [stacks[c][i] for c in range(len(segs))], segs)
+        if x is not None:
+            centres.append(x)
+    if centres:
+        where = np.median(centres, axis=0)
+        px_per_mm = [_scale(pc, where) for pc in p]
+    else:
+        px_per_mm = [_scale(pc, np.zeros(3)) for pc in p]
+    segs = [replace(s, open_px=max(3, round(cfg.pin_open_mm * k) | 1))
+            for s, k in zip(segs, px_per_mm, strict=True)]
+    recon = FrameReconstructor(projections=p, R_up=r_up, segmenters=tuple(segs), config=cfg,
+                               names=calibration.names)
+    step = max(1, len(idx) // cfg.hinge_frames)
+    samples = [recon([stacks[c][i] for c in range(len(segs))], keep_silhouettes=True)
+               for i in range(0, len(idx), step)]
+    samples = [r for r in samples if r.status == "ok"]
+    return replace(recon, hinges=fit_hinges(recon, samples))

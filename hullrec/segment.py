@@ -1,0 +1,244 @@
+"""Silhouettes of a backlit fly: background model, thresholds, per-frame masks.
+
+The fly is dark on a bright background; its wings are translucent (lighter than the body).
+Everything is relative to the background of each pixel, so vignetting, gradients, dust and the
+camera's bit depth do not matter:
+
+- **background**: the bright side of each pixel's history (a high percentile over frames
+  spread through the movie; the fly is in view in every frame but moves). Pixels the fly
+  covers in every sampled frame (a hovering body) are filled by a grey-level closing of the
+  background, which leaves smooth illumination (convex upper level sets) unchanged.
+- **contrast** ``c = 1 - I / (g B)``, with ``g`` a per-frame gain (flicker of the lights).
+- **levels**: the fly's pixels fall in two classes, wings and body (Otsu); the *full*
+  silhouette keeps pixels above half the wing contrast (an unbiased edge for the wings), the
+  *dark* silhouette pixels above the midpoint of the contrast of two overlapping wings and
+  that of the body (body and pin without the translucent wings, even where wings overlap),
+  and the *body* silhouette is the dark one opened by a disk wider than the pin, so that the
+  pin is not part of the body.
+
+Images are 2D arrays, ``(height, width)``, row 0 at the top.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+__all__ = [
+    "BackgroundError",
+    "Segmenter",
+    "Silhouettes",
+    "estimate_background",
+    "fit_segmenter",
+    "segment",
+]
+
+
+class BackgroundError(ValueError):
+    """No fly could be found in a camera's frames."""
+
+
+def _disk(diameter: int) -> np.ndarray:
+    d = max(1, int(diameter)) | 1
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (d, d))
+
+
+def estimate_background(frames: np.ndarray, percentile: float = 90.0) -> np.ndarray:
+    """Background of a backlit movie from frames spread through it.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray, shape (K, H, W)
+        Sampled frames (any integer or float type); K ≥ 3, better 30 or more.
+    percentile : float
+        The bright side of each pixel's history.
+
+    Returns
+    -------
+    numpy.ndarray, shape (H, W), float32
+        Background intensity, in the frames' units.
+    """
+    frames = np.asarray(frames)
+    if frames.ndim != 3 or frames.shape[0] < 3:
+        raise ValueError("need at least 3 frames of shape (H, W)")
+    bright = np.percentile(frames, percentile, axis=0).astype(np.float32)
+    h, w = bright.shape
+    # Smooth illumination survives a flat closing; the always-covered fly does not.
+    closed = cv2.morphologyEx(bright, cv2.MORPH_CLOSE, _disk(max(15, min(h, w) // 4)))
+    dark_always = (bright < 0.85 * closed).astype(np.uint8)
+    if dark_always.any():
+        # Only fill where the fly also moved (dust and fixed specks stay in the background).
+        low = np.percentile(frames, 100 - percentile, axis=0).astype(np.float32)
+        moving = ((low < 0.85 * closed) & ~dark_always.astype(bool)).astype(np.uint8)
+        near = cv2.dilate(moving, _disk(5))
+        _n, labels = cv2.connectedComponents(dark_always, connectivity=8)
+        touched = np.unique(labels[(near > 0) & (labels > 0)])
+        fill = np.isin(labels, touched)
+        bright = np.where(fill, closed, bright).astype(np.float32)
+    return bright
+
+
+@dataclass(frozen=True, eq=False)
+class Segmenter:
+    """Per-camera segmentation model, fitted once per movie by :func:`fit_segmenter`.
+
+    Attributes
+    ----------
+    background : numpy.ndarray, shape (H, W), float32
+    full_contrast, dark_contrast : float
+        Contrast thresholds (fraction of the background) of the full and dark silhouettes.
+    wing_contrast, body_contrast, noise : float
+        Typical contrast of wings and body, and the noise (SD of the contrast) in the
+        background.
+    open_px : int
+        Diameter of the disk that opens the dark silhouette into the body silhouette.
+    """
+
+    background: np.ndarray
+    full_contrast: float
+    dark_contrast: float
+    wing_contrast: float
+    body_contrast: float
+    noise: float
+    open_px: int
+    _full: np.ndarray = None
+    _dark: np.ndarray = None
+    _gain_idx: np.ndarray = None
+
+    def __post_init__(self):
+        b = self.background.astype(np.float32)
+        object.__setattr__(self, "_full", b * np.float32(1 - self.full_contrast))
+        object.__setattr__(self, "_dark", b * np.float32(1 - self.dark_contrast))
+        h, w = b.shape
+        step = max(1, min(h, w) // 64)
+        object.__setattr__(self, "_gain_idx", (slice(step // 2, None, step),) * 2)
+
+    @property
+    def shape(self) -> tuple[int, int]:
+        return self.background.shape
+
+    def gain(self, frame: np.ndarray) -> float:
+        """Brightness of a frame relative to the background (median over a sparse grid)."""
+        i = self._gain_idx
+        r = frame[i].astype(np.float32) / np.maximum(self.background[i], 1e-6)
+        return float(np.median(r))
+
+    def to_dict(self) -> dict:
+        return {"full_contrast": self.full_contrast, "dark_contrast": self.dark_contrast,
+                "wing_contrast": self.wing_contrast, "body_contrast": self.body_contrast,
+                "noise": self.noise, "open_px": self.open_px}
+
+
+def fit_segmenter(frames: np.ndarray, background: np.ndarray, *, open_px: int,
+                  full_fraction: float = 0.5, min_snr: float = 6.0,
+                  name: str = "camera") -> Segmenter:
+    """Contrast levels of wings and body from sampled frames.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray, shape (K, H, W)
+    background : numpy.ndarray, shape (H, W)
+    open_px : int
+        Disk diameter (pixels) that removes the pin from the dark silhouette: about twice the
+        pin's projected width, less than the body's.
+    full_fraction : float
+        Full-silhouette threshold as a fraction of the wing contrast (0.5: the half-coverage
+        edge of a wing).
+    min_snr : float
+        Thresholds never go below this many noise SDs.
+    name : str
+        For messages.
+
+    Raises
+    ------
+    BackgroundError
+        No fly-like dark pixels in the frames.
+    """
+    frames = np.asarray(frames, dtype=np.float32)
+    b = np.maximum(background.astype(np.float32), 1e-6)
+    c = 1.0 - frames / b
+    # gain per frame (flicker) before measuring the contrast
+    c = 1.0 - (1.0 - c) / np.median((1.0 - c)[:, ::4, ::4], axis=(1, 2))[:, None, None]
+    sample = c[:, ::2, ::2].ravel()
+    med = float(np.median(sample))
+    noise = float(1.4826 * np.median(np.abs(sample - med))) + 1e-4
+    floor = max(min_snr * noise, 0.04)
+    fly = c[c > floor]
+    if fly.size < 20 * frames.shape[0]:
+        raise BackgroundError(f"{name}: no fly in view (no pixels darker than the background "
+                              f"by more than {100 * floor:.0f} %)")
+    v = np.clip(fly * 255.0, 0, 255).astype(np.uint8)
+    t, _ = cv2.threshold(v.reshape(-1, 1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
+    split = float(t) / 255.0
+    wing = float(np.median(fly[fly <= split])) if np.any(fly <= split) else split
+    body = float(np.median(fly[fly > split])) if np.any(fly > split) else split
+    full = max(full_fraction * wing, floor)
+    # two wings over each other are darker than one: keep them out of the dark silhouette
+    overlap = 1.0 - (1.0 - wing) ** 2
+    dark = 0.5 * (overlap + body) if overlap < body - 2 * floor else 0.5 * (wing + body)
+    dark = max(dark, full + floor)
+    return Segmenter(background=b, full_contrast=full, dark_contrast=dark, wing_contrast=wing,
+                     body_contrast=body, noise=noise, open_px=int(open_px))
+
+
+@dataclass(frozen=True, eq=False)
+class Silhouettes:
+    """The three masks of one camera frame, ``uint8`` 0/1 arrays of shape (H, W).
+
+    ``full``: the whole fly (body, pin, wings, legs); ``dark``: body and pin (no translucent
+    wing); ``body``: the dark mask without thin parts (the pin, legs).
+    """
+
+    full: np.ndarray
+    dark: np.ndarray
+    body: np.ndarray
+
+
+def _fill_holes(mask: np.ndarray) -> np.ndarray:
+    h, w = mask.shape
+    flood = np.zeros((h + 2, w + 2), np.uint8)
+    flood[1:-1, 1:-1] = mask
+    cv2.floodFill(flood, None, (0, 0), 2)
+    return (flood[1:-1, 1:-1] != 2).astype(np.uint8)
+
+
+def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
+    """Full, dark and body silhouettes of one frame.
+
+    Parameters
+    ----------
+    frame : numpy.ndarray, shape (H, W)
+    seg : Segmenter
+    roi : (r0, r1, c0, c1), optional
+        Only this window is segmented (the rest of the masks is 0).
+    """
+    g = seg.gain(frame)
+    if roi is None:
+        roi = (0, frame.shape[0], 0, frame.shape[1])
+    r0, r1, c0, c1 = roi
+    win = frame[r0:r1, c0:c1].astype(np.float32)
+    full = (win < g * seg._full[r0:r1, c0:c1]).astype(np.uint8)
+    dark = (win < g * seg._dark[r0:r1, c0:c1]).astype(np.uint8)
+    full = _fill_holes(_clean(full))
+    dark = _fill_holes(_clean(dark)) & full
+    body = cv2.morphologyEx(dark, cv2.MORPH_OPEN, _disk(seg.open_px)) if seg.open_px > 1 \
+        else dark
+    out = []
+    for m in (full, dark, body):
+        z = np.zeros(frame.shape, np.uint8)
+        z[r0:r1, c0:c1] = m
+        out.append(z)
+    return Silhouettes(*out)
+
+
+def _clean(mask: np.ndarray) -> np.ndarray:
+    """Drop specks: components much smaller than the largest one."""
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(mask, connectivity=8)
+    if n <= 2:
+        return mask
+    area = stats[1:, cv2.CC_STAT_AREA]
+    keep = np.zeros(n, np.uint8)
+    keep[1:] = area >= max(4, 0.01 * area.max())
+    return keep[labels]

@@ -1,0 +1,323 @@
+"""From per-frame parts to 12-DOF kinematics over a movie.
+
+Steps (all vectorised over frames; lab frame, mm, radians inside):
+
+1. **Head and tail**: the long axis is made continuous from frame to frame, then each run of
+   frames takes the sign that puts the wing roots anterior of the body centroid (the hinges
+   sit on the thorax, ahead of the centroid).
+2. **Body frame**: ``x_b`` the signed axis, ``z_b`` the dorsal direction (from the pin)
+   orthogonalised, ``y_b = z_b × x_b``; body angles by :func:`hullrec.angles.body_angles`.
+   The wing side on the ``+y_b`` side of the sagittal plane is the left wing, in every frame, so
+   wing identity follows the body and cannot swap.
+3. **Hinges**: body-fixed points, one per wing, found for the whole movie as the point closest
+   to all the wing's span lines (each through the tip along the wing's principal axis) in body
+   coordinates, with outlying lines trimmed.
+4. **Wing vectors**: span = hinge → tip; chord = the wing's chord direction orthogonalised to
+   the span, signed so that the leading edge is dorsal (``0 < η < 180°``); wing angles by
+   :func:`hullrec.angles.wing_angles`.
+5. **Cleaning**: a wing with too few voxels, or whose tip is much nearer its hinge than usual,
+   is not measured (NaN); Hampel outlier rejection; gaps up to ``max_gap_frames`` are
+   interpolated and flagged ``filled``; zero-phase smoothing (Butterworth ``sosfiltfilt`` for the
+   body, Savitzky–Golay for the wings) on each run of measured frames.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import interpolate, signal
+
+from .angles import body_angles, stroke_plane_rotation, wing_angles
+from .config import ReconstructionConfig
+from .parts import FrameParts
+
+__all__ = ["Kinematics", "fit_hinge", "hampel", "track"]
+
+
+@dataclass(frozen=True, eq=False)
+class Kinematics:
+    """12-DOF kinematics of a movie, radians and mm, lab frame (z up).
+
+    Attributes
+    ----------
+    position : numpy.ndarray, shape (n, 3)
+    yaw, pitch, roll : numpy.ndarray, shape (n,)
+        ``yaw`` unwrapped (wrap it for files).
+    wings : dict
+        ``{"left": (phi, theta, eta), "right": (...)}``, arrays of shape (n,).
+    quality : dict of str to numpy.ndarray of str
+        ``body``, ``left``, ``right``: ``"measured"``, ``"filled"`` or ``"missing"``.
+    counts : dict of str to numpy.ndarray of int
+        Voxels of ``body``, ``left``, ``right`` per frame.
+    hinges : dict of str to numpy.ndarray, shape (3,)
+        Hinges in body coordinates relative to the body centroid (mm).
+    span_mm : dict of str to float
+        Median hinge-to-tip distance of each wing.
+    filled : dict of str to int
+        Frames filled by interpolation per part.
+    """
+
+    position: np.ndarray
+    yaw: np.ndarray
+    pitch: np.ndarray
+    roll: np.ndarray
+    wings: dict
+    quality: dict
+    counts: dict
+    hinges: dict
+    span_mm: dict
+    filled: dict
+
+
+def _stack(parts: Sequence[FrameParts], get) -> np.ndarray:
+    return np.array([get(p) for p in parts], dtype=float)
+
+
+def _runs(valid: np.ndarray, max_gap: int) -> list[tuple[int, int]]:
+    """(start, stop) of runs of valid frames, runs separated by more than ``max_gap``."""
+    idx = np.flatnonzero(valid)
+    if not len(idx):
+        return []
+    cuts = np.flatnonzero(np.diff(idx) > max_gap + 1)
+    starts = np.r_[idx[0], idx[cuts + 1]]
+    stops = np.r_[idx[cuts] + 1, idx[-1] + 1]
+    return list(zip(starts.tolist(), stops.tolist(), strict=True))
+
+
+def _orient_axes(axis: np.ndarray, vote: np.ndarray, max_gap: int) -> np.ndarray:
+    """Continuous axis signs, each run signed by the median of its votes."""
+    out = axis.copy()
+    valid = np.isfinite(axis).all(1)
+    for a, b in _runs(valid, max_gap):
+        idx = np.flatnonzero(valid[a:b]) + a
+        prev = None
+        for i in idx:
+            if prev is not None and np.dot(out[i], out[prev]) < 0:
+                out[i] = -out[i]
+            prev = i
+        v = vote[idx] * np.sign(np.sum(out[idx] * axis[idx], 1))
+        v = v[np.isfinite(v)]
+        if len(v) and np.median(v) < 0:
+            out[idx] = -out[idx]
+    return out
+
+
+def fit_hinge(tips: np.ndarray, dirs: np.ndarray, trim: float = 3.0) -> np.ndarray:
+    """Point closest (least squares) to lines ``tip + t·dir`` (body coordinates, mm).
+
+    Lines farther than ``trim`` × the median distance are dropped and the fit repeated.
+    """
+    ok = np.isfinite(tips).all(1) & np.isfinite(dirs).all(1)
+    t, d = tips[ok], dirs[ok] / np.linalg.norm(dirs[ok], axis=1, keepdims=True)
+    if len(t) < 3:
+        return np.full(3, np.nan)
+    keep = np.ones(len(t), bool)
+    for _ in range(3):
+        proj = np.eye(3)[None] - d[keep, :, None] * d[keep, None, :]
+        h = np.linalg.lstsq(proj.sum(0), np.einsum("nij,nj->i", proj, t[keep]), rcond=None)[0]
+        r = t - h
+        dist = np.linalg.norm(r - np.sum(r * d, 1, keepdims=True) * d, axis=1)
+        new = dist <= trim * max(np.median(dist[keep]), 1e-6)
+        if np.array_equal(new, keep):
+            break
+        keep = new
+    return h
+
+
+def hampel(x: np.ndarray, half_window: int, sigmas: float) -> np.ndarray:
+    """Outliers of a series (NaN-aware): farther than ``sigmas`` robust SDs from the median of
+    the ``2·half_window + 1`` frames around them."""
+    n = len(x)
+    if n < 3 or half_window < 1:
+        return np.zeros(n, bool)
+    pad = np.pad(x, half_window, constant_values=np.nan)
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half_window + 1)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows
+        med = np.nanmedian(win, axis=1)
+        mad = 1.4826 * np.nanmedian(np.abs(win - med[:, None]), axis=1)
+    with np.errstate(invalid="ignore"):
+        return np.abs(x - med) > sigmas * np.maximum(mad, 1e-9) + 1e-12
+
+
+def _fill(x: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
+    """Interpolate interior NaN gaps up to ``max_gap`` frames (cubic); returns (x, filled)."""
+    x = x.copy()
+    bad = ~np.isfinite(x)
+    filled = np.zeros(len(x), bool)
+    good = np.flatnonzero(~bad)
+    if len(good) < 4 or not bad.any():
+        return x, filled
+    # gaps
+    d = np.diff(np.r_[0, bad.astype(int), 0])
+    starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+    spline = interpolate.PchipInterpolator(good, x[good], extrapolate=False)
+    for a, b in zip(starts, stops, strict=True):
+        if a == 0 or b == len(x) or b - a > max_gap:
+            continue
+        x[a:b] = spline(np.arange(a, b))
+        filled[a:b] = True
+    return x, filled
+
+
+def _smooth(x: np.ndarray, kind: str, fps: float, cutoff_hz: float = 0.0,
+            window: int = 0, order: int = 2) -> np.ndarray:
+    """Zero-phase smoothing on each finite run; runs too short for the filter stay raw."""
+    out = x.copy()
+    for a, b in _runs(np.isfinite(x), 0):
+        seg = x[a:b]
+        if kind == "butter":
+            if cutoff_hz <= 0 or cutoff_hz >= 0.5 * fps:
+                continue
+            sos = signal.butter(2, cutoff_hz, fs=fps, output="sos")
+            if len(seg) <= 3 * (2 * len(sos) + 1):
+                continue
+            out[a:b] = signal.sosfiltfilt(sos, seg)
+        else:
+            w = window | 1
+            if w <= order or len(seg) < w:
+                continue
+            out[a:b] = signal.savgol_filter(seg, w, order)
+    return out
+
+
+def _unit(v):
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def _clean(x, cfg, fps, kind, cutoff=0.0, window=0):
+    """Hampel, fill, smooth one series; returns (x, filled mask, missing mask)."""
+    x = x.copy()
+    x[hampel(x, cfg.hampel_window // 2 or 1, cfg.hampel_sigmas)] = np.nan
+    x, filled = _fill(x, cfg.max_gap_frames)
+    x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
+    return x, filled
+
+
+def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig | None = None,
+          beta: float = np.pi / 4, hinges: dict | None = None) -> Kinematics:
+    """12-DOF kinematics from the parts of every frame (see the module notes).
+
+    Parameters
+    ----------
+    parts : sequence of FrameParts
+        One per frame (``FrameParts.missing()`` where nothing was measured).
+    fps : float
+    config : ReconstructionConfig, optional
+    beta : float
+        Stroke-plane angle (radians).
+    hinges : dict, optional
+        ``{"left": (3,), "right": (3,)}`` hinges in body coordinates (mm) when already known
+        (:func:`hullrec.reconstruct.fit_hinges`); otherwise fitted here from the span lines.
+    """
+    cfg = config or ReconstructionConfig()
+    n = len(parts)
+    centroid = _stack(parts, lambda p: p.centroid)
+    axis = _stack(parts, lambda p: p.axis)
+    dorsal = _stack(parts, lambda p: p.dorsal)
+    normal = _stack(parts, lambda p: p.sag_normal)
+    sides = {}
+    for key in ("a", "b"):
+        sides[key] = {f: _stack(parts, lambda p, k=key, f=f: getattr(getattr(p, k), f))
+                      for f in ("tip", "axis", "root", "chord")}
+        sides[key]["count"] = np.array([getattr(p, key).count for p in parts])
+    body_count = np.array([p.body_count for p in parts])
+
+    # 1. head and tail: wing roots are anterior of the centroid
+    roots = np.stack([sides[k]["root"] - centroid for k in ("a", "b")])
+    with np.errstate(invalid="ignore"):
+        vote = np.nanmean(np.sum(roots * axis[None], -1), axis=0) if n else np.zeros(0)
+    xb = _unit(_orient_axes(axis, vote, 3 * cfg.max_gap_frames))
+    # 2. body frame
+    zb = _unit(dorsal - np.sum(dorsal * xb, 1, keepdims=True) * xb)
+    yb = np.cross(zb, xb)
+    rot = np.stack([xb, yb, zb], axis=-1)
+    body_ok = np.isfinite(rot).all((1, 2)) & np.isfinite(centroid).all(1)
+    yaw, pitch, roll = (np.where(body_ok, a, np.nan) for a in body_angles(np.where(
+        body_ok[:, None, None], rot, np.eye(3))))
+    a_is_left = np.sum(normal * yb, 1) > 0
+    wing = {}
+    for side in ("left", "right"):
+        pick = a_is_left if side == "left" else ~a_is_left
+        wing[side] = {f: np.where(pick[:, None] if sides["a"][f].ndim == 2 else pick,
+                                  sides["a"][f], sides["b"][f])
+                      for f in ("tip", "axis", "root", "chord", "count")}
+    # 3. hinges in body coordinates
+    rt = np.transpose(rot, (0, 2, 1))
+    found, span_mm, wing_angle = {}, {}, {}
+    r_sp = stroke_plane_rotation(np.where(body_ok[:, None, None], rot, np.eye(3)), beta)
+    for side in ("left", "right"):
+        w = wing[side]
+        tip_b = np.einsum("nij,nj->ni", rt, w["tip"] - centroid)
+        dir_b = np.einsum("nij,nj->ni", rt, w["axis"])
+        counts = w["count"]
+        med = np.median(counts[counts > 0]) if np.any(counts > 0) else 0
+        ok = body_ok & (counts >= max(1, cfg.min_wing_fraction * med)) & \
+            np.isfinite(tip_b).all(1)
+        h = (np.asarray(hinges[side], dtype=float) if hinges is not None else
+             fit_hinge(np.where(ok[:, None], tip_b, np.nan), dir_b))
+        found[side] = h
+        hinge_lab = centroid + np.einsum("nij,j->ni", rot, h)
+        span = w["tip"] - hinge_lab
+        length = np.linalg.norm(span, axis=1)
+        span_mm[side] = float(np.nanmedian(length[ok])) if ok.any() else float("nan")
+        ok &= length >= cfg.min_span_fraction * span_mm[side]
+        s = _unit(span)
+        c = w["chord"] - np.sum(w["chord"] * s, 1, keepdims=True) * s
+        c = _unit(c)
+        phi, theta, eta = wing_angles(np.where(ok[:, None], s, [1.0, 0, 0]),
+                                      np.where(ok[:, None], c, [0, 0, 1.0]), r_sp, side)
+        # leading edge dorsal: eta in (0, 180)
+        eta = np.where(eta < 0, eta + np.pi, eta)
+        wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
+        wing[side]["ok"] = ok
+
+    # 5. cleaning
+    quality, filled_count = {}, {}
+    bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
+    body_filled = np.zeros(n, bool)
+    yaw_u = yaw.copy()
+    fin = np.isfinite(yaw)
+    yaw_u[fin] = np.unwrap(yaw[fin])
+    out_body = []
+    for k, series in enumerate([centroid[:, 0], centroid[:, 1], centroid[:, 2], yaw_u, pitch,
+                                roll]):
+        cut = cfg.roll_cutoff_hz if k == 5 else cfg.body_cutoff_hz
+        x, f = _clean(series, cfg, fps, "butter", cutoff=cut)
+        body_filled |= f
+        out_body.append(x)
+    pos = np.column_stack(out_body[:3])
+    yaw_s, pitch_s, roll_s = out_body[3:]
+    body_missing = ~np.isfinite(pitch_s)
+    quality["body"] = np.where(body_missing, "missing",
+                               np.where(body_filled | ~body_ok, "filled", "measured"))
+    filled_count["body"] = int(np.sum(~body_ok & ~body_missing))
+    wings_out = {}
+    for side in ("left", "right"):
+        phi, theta, eta = wing_angle[side]
+        res, fl = [], np.zeros(n, bool)
+        for a in (_unwrap(phi), theta, _unwrap(eta)):
+            x, f = _clean(a, cfg, fps, "savgol", window=bw)
+            res.append(x)
+            fl |= f
+        wings_out[side] = tuple(res)
+        missing = ~np.isfinite(res[0])
+        quality[side] = np.where(missing, "missing",
+                                 np.where(~wing[side]["ok"], "filled", "measured"))
+        filled_count[side] = int(np.sum(~wing[side]["ok"] & ~missing))
+    counts = {"body": body_count, "left": wing["left"]["count"],
+              "right": wing["right"]["count"]}
+    return Kinematics(position=pos, yaw=yaw_s, pitch=pitch_s, roll=roll_s, wings=wings_out,
+                      quality=quality, counts=counts, hinges=found, span_mm=span_mm,
+                      filled=filled_count)
+
+
+def _unwrap(a: np.ndarray) -> np.ndarray:
+    out = a.copy()
+    fin = np.isfinite(a)
+    out[fin] = np.unwrap(a[fin])
+    return out

@@ -1,0 +1,257 @@
+"""Movie directories (CONVENTIONS.md): camera files matched to a calibration, and ``movie.toml``.
+
+::
+
+    MOVIE/
+      movie.toml         # fps, onset_frame, pulse_ms, cameras, notes (all optional)
+      calibration.toml   # or in the parent (experiment) folder, or given explicitly
+      xy.cine  xz.cine  yz.cine   # or NAME_anything.EXT, any OpenCV video, or a folder NAME/
+
+Nothing here reads frames beyond the first: :func:`open_movie` checks that every camera file
+opens and that the cameras agree on the frame count, so a bad movie fails before any work.
+"""
+
+from __future__ import annotations
+
+import os
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from calibration import Calibration, CalibrationError, read_calibration, read_hedrick_csv
+
+from .errors import InputError
+from .movies import IMAGE_SUFFIXES, VIDEO_SUFFIXES, CameraReader, open_camera
+
+__all__ = ["Movie", "MovieInfo", "find_camera_files", "is_movie_dir", "open_movie",
+           "read_movie_toml"]
+
+MOVIE_SUFFIXES = (".cine", *VIDEO_SUFFIXES)
+DEFAULT_FPS = 8000.0
+DEFAULT_PULSE_MS = 5.8
+
+
+@dataclass(frozen=True)
+class MovieInfo:
+    """The contents of ``movie.toml``, with the defaults of CONVENTIONS.md.
+
+    Attributes
+    ----------
+    fps : float or None
+        Frames per second; None when the file does not say (the camera file's own rate, or
+        8000, is then used).
+    onset_frame : int
+        Frame index of the perturbation onset (t = 0).
+    pulse_ms : float
+    cameras : tuple of str or None
+        Column order of a Hedrick-style coefficient CSV.
+    notes : str
+    """
+
+    fps: float | None = None
+    onset_frame: int = 0
+    pulse_ms: float = DEFAULT_PULSE_MS
+    cameras: tuple[str, ...] | None = None
+    notes: str = ""
+
+
+def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
+    """Read ``movie.toml`` (all keys optional; a missing file gives the defaults)."""
+    path = Path(path)
+    if not path.exists():
+        return MovieInfo()
+    try:
+        with open(path, "rb") as f:
+            doc = tomllib.load(f)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML ({exc})") from None
+
+    def number(key, default, kind=float, minimum=0.0):
+        if key not in doc:
+            return default
+        v = doc[key]
+        if isinstance(v, bool) or not isinstance(v, int | float) or (kind is int and
+                                                                     v != int(v)):
+            raise InputError(f"{path}: {key} must be a {kind.__name__}, got {v!r}")
+        if v < minimum or (key == "fps" and v <= 0):
+            raise InputError(f"{path}: {key} must be positive, got {v!r}")
+        return kind(v)
+
+    cams = doc.get("cameras")
+    if cams is not None and (not isinstance(cams, list) or
+                             not all(isinstance(c, str) for c in cams)):
+        raise InputError(f"{path}: cameras must be a list of names, got {cams!r}")
+    return MovieInfo(
+        fps=number("fps", None),
+        onset_frame=number("onset_frame", 0, int),
+        pulse_ms=number("pulse_ms", DEFAULT_PULSE_MS),
+        cameras=tuple(cams) if cams else None,
+        notes=str(doc.get("notes", "")),
+    )
+
+
+def _candidates(folder: Path, name: str) -> list[Path]:
+    out = []
+    for p in folder.iterdir():
+        if p.name.startswith("."):
+            continue
+        stem = p.stem if p.is_file() else p.name
+        if stem != name and not stem.startswith(f"{name}_"):
+            continue
+        if p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES:
+            out.append(p)
+        elif p.is_dir() and any(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir()):
+            out.append(p)
+    return sorted(out)
+
+
+def find_camera_files(folder: str | os.PathLike, names) -> dict[str, Path]:
+    """Match camera names to files: ``NAME.EXT``, ``NAME_anything.EXT`` or a folder ``NAME/``.
+
+    Raises
+    ------
+    InputError
+        A camera with no file, or with several.
+    """
+    folder = Path(folder)
+    found = {}
+    for name in names:
+        c = _candidates(folder, name)
+        exact = [p for p in c if (p.stem if p.is_file() else p.name) == name]
+        c = exact or c
+        if not c:
+            raise InputError(f"{folder}: no movie file for camera {name!r} (expected "
+                             f"{name}.cine, {name}_*.avi, {name}/ ...)")
+        if len(c) > 1:
+            raise InputError(f"{folder}: several movie files for camera {name!r}: "
+                             + ", ".join(p.name for p in c))
+        found[name] = c[0]
+    return found
+
+
+def is_movie_dir(path: str | os.PathLike) -> bool:
+    """Whether a folder looks like a movie directory (``movie.toml`` or camera movie files)."""
+    path = Path(path)
+    if not path.is_dir():
+        return False
+    if (path / "movie.toml").is_file():
+        return True
+    return any(p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES and not p.name.startswith(".")
+               for p in path.iterdir())
+
+
+def _find_calibration(movie: Path, info: MovieInfo, explicit) -> tuple[Calibration, Path]:
+    if explicit is not None:
+        places = [Path(explicit)]
+    else:
+        places = [movie / "calibration.toml", movie.parent / "calibration.toml",
+                  movie / "calibration.csv", movie.parent / "calibration.csv"]
+    for p in places:
+        if not p.is_file():
+            continue
+        try:
+            if p.suffix.lower() == ".csv":
+                if info.cameras is None:
+                    raise InputError(f"{p}: a coefficient CSV needs the camera order "
+                                     f"(cameras = [...] in {movie / 'movie.toml'})")
+                calib = read_hedrick_csv(p, names=info.cameras)
+            else:
+                calib = read_calibration(p)
+        except CalibrationError as exc:
+            raise InputError(str(exc)) from None
+        return calib, p
+    if explicit is not None:
+        raise InputError(f"{explicit}: calibration file not found")
+    raise InputError(f"{movie}: no calibration.toml here or in {movie.parent} "
+                     "(give --calibration)")
+
+
+@dataclass
+class Movie:
+    """An opened movie directory: readers for every camera of the calibration, and metadata.
+
+    Use as a context manager (closes the readers).
+
+    Attributes
+    ----------
+    path : Path
+    name : str
+        The folder name; outputs go to ``OUT/NAME/``.
+    info : MovieInfo
+    calibration : Calibration
+        As read (its own frame; use :func:`calibration.to_z_up` for the lab frame).
+    calibration_path : Path
+    readers : dict of str to CameraReader
+        In calibration order.
+    fps : float
+        ``movie.toml``'s, else the camera file's, else 8000.
+    n_frames : int
+    """
+
+    path: Path
+    name: str
+    info: MovieInfo
+    calibration: Calibration
+    calibration_path: Path
+    readers: dict[str, CameraReader] = field(default_factory=dict)
+    fps: float = DEFAULT_FPS
+    n_frames: int = 0
+
+    def close(self) -> None:
+        for r in self.readers.values():
+            r.close()
+
+    def __enter__(self) -> Movie:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def read(self, i: int) -> list:
+        """Frame ``i`` of every camera, in calibration order."""
+        return [r.read(i) for r in self.readers.values()]
+
+
+def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = None) -> Movie:
+    """Open a movie directory: metadata, calibration, one reader per calibrated camera.
+
+    Raises
+    ------
+    InputError
+        Not a folder, bad ``movie.toml``, no calibration, a camera without its file, an
+        unreadable file, cameras with different frame counts or image sizes that contradict
+        the calibration. The message names the file and the problem.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise InputError(f"{path}: not a movie directory")
+    info = read_movie_toml(path / "movie.toml")
+    calib, calib_path = _find_calibration(path, info, calibration)
+    files = find_camera_files(path, calib.names)
+    readers: dict[str, CameraReader] = {}
+    try:
+        for cam in calib.cameras:
+            r = open_camera(files[cam.name])
+            readers[cam.name] = r
+            if cam.width is not None and cam.height is not None and \
+                    (r.shape[1], r.shape[0]) != (cam.width, cam.height):
+                raise InputError(f"{r.path}: frames are {r.shape[1]}x{r.shape[0]} but "
+                                 f"{calib_path} says {cam.width}x{cam.height} for {cam.name}")
+        counts = {n: len(r) for n, r in readers.items()}
+        if len(set(counts.values())) > 1:
+            raise InputError(f"{path}: cameras have different frame counts: "
+                             + ", ".join(f"{files[n].name} {c}" for n, c in counts.items()))
+    except BaseException:
+        for r in readers.values():
+            r.close()
+        raise
+    file_fps = next((r.fps for r in readers.values() if r.fps), None)
+    fps = info.fps or file_fps or DEFAULT_FPS
+    n = next(iter(counts.values()))
+    if info.onset_frame >= n:
+        for r in readers.values():
+            r.close()
+        raise InputError(f"{path / 'movie.toml'}: onset_frame {info.onset_frame} is beyond the "
+                         f"last frame ({n - 1})")
+    return Movie(path=path, name=path.name, info=info, calibration=calib,
+                 calibration_path=calib_path, readers=readers, fps=float(fps), n_frames=n)

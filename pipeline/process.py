@@ -1,0 +1,167 @@
+"""``hullrec process`` on one movie: stream frames → 12-DOF kinematics → ``kinematics.csv``.
+
+Writes ``OUT/MOVIE/kinematics.csv`` (CONVENTIONS.md columns, then extra columns: per-part
+quality, voxel counts and the frame status) and ``OUT/MOVIE/reconstruction.json`` (settings,
+segmentation levels, hinges, spans, filled and missing frames, timings). Both are written
+only when the whole movie succeeded, each atomically, so a failure never replaces a good
+result with a partial one. With ``hull_dir`` the voxel hulls are also saved (one compressed
+``.npz`` of voxel centres and part labels per frame) for viewing.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from calibration.io import atomic_write_text
+from hullrec.config import ReconstructionConfig
+from hullrec.reconstruct import FrameReconstructor, fit_reconstructor
+from hullrec.segment import BackgroundError
+from hullrec.track import Kinematics, track
+
+from .errors import InputError
+from .moviedir import Movie, open_movie
+from .tables import kinematics_table
+
+__all__ = ["ProcessResult", "process_movie", "reconstruct_movie"]
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class ProcessResult:
+    """What :func:`process_movie` did: output folder, frames, timings and quality counts."""
+
+    out_dir: Path
+    n_frames: int
+    seconds: float
+    frames_per_second: float
+    missing: dict
+    filled: dict
+
+
+def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, *,
+                      progress: bool = False, hull_dir: Path | None = None):
+    """Run the per-frame chain over a whole movie, then the tracking.
+
+    Returns
+    -------
+    kinematics : hullrec.track.Kinematics
+    status : numpy.ndarray of str, shape (n_frames,)
+    reconstructor : hullrec.reconstruct.FrameReconstructor
+    seconds : dict
+        ``fit`` and ``frames`` wall time.
+    """
+    cfg = config or ReconstructionConfig()
+    t0 = time.perf_counter()
+    try:
+        rec: FrameReconstructor = fit_reconstructor(movie.calibration, movie.read,
+                                                    movie.n_frames, cfg)
+    except BackgroundError as exc:
+        raise InputError(f"{movie.path}: {exc}") from None
+    t1 = time.perf_counter()
+    parts, status = [], []
+    frames = range(movie.n_frames)
+    bar = tqdm(frames, desc=movie.name, unit="frame", disable=not progress, leave=False)
+    prev = None
+    for i in bar:
+        r = rec(movie.read(i), prev_axis=prev, keep_hull=hull_dir is not None)
+        prev = r.parts.axis if r.status == "ok" else None
+        parts.append(r.parts)
+        status.append(r.status)
+        if hull_dir is not None and r.hull is not None:
+            _save_hull(hull_dir / f"{i:06d}.npz", r)
+    bar.close()
+    t2 = time.perf_counter()
+    status = np.array(status)
+    if not np.any(status == "ok"):
+        raise InputError(f"{movie.path}: no fly found in any frame "
+                         f"({', '.join(sorted(set(status)))})")
+    kin = track(parts, movie.fps, cfg, hinges=rec.hinges)
+    return kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1}
+
+
+def _save_hull(path: Path, result) -> None:
+    h = result.hull
+    label = np.zeros(len(h), np.uint8)  # 0 wing or ghost, 1 body, 2 dark (pin)
+    label[h.dark] = 2
+    label[h.body] = 1
+    np.savez_compressed(path, points=h.points.astype(np.float32), label=label,
+                        voxel_mm=h.voxel_mm)
+
+
+def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
+    n = len(status)
+    frame = np.arange(n)
+    body = np.column_stack([kin.yaw, kin.pitch, kin.roll])
+    extra = {
+        "body_quality": kin.quality["body"],
+        "left_quality": kin.quality["left"],
+        "right_quality": kin.quality["right"],
+        "body_voxels": kin.counts["body"],
+        "left_voxels": kin.counts["left"],
+        "right_voxels": kin.counts["right"],
+        "status": status,
+    }
+    return kinematics_table(frame, movie.fps, movie.info.onset_frame, kin.position, body,
+                            np.column_stack(kin.wings["left"]),
+                            np.column_stack(kin.wings["right"]), extra)
+
+
+def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
+                  config: ReconstructionConfig | None = None,
+                  calibration: str | os.PathLike | None = None, progress: bool = False,
+                  export_hull: bool = False) -> ProcessResult:
+    """Reconstruct one movie directory into ``OUT_ROOT/NAME/``.
+
+    Raises
+    ------
+    InputError
+        Bad movie (missing or unreadable camera file, frame counts that differ, no
+        calibration, no fly in view); nothing is written.
+    """
+    cfg = config or ReconstructionConfig()
+    t0 = time.perf_counter()
+    with open_movie(path, calibration) as movie:
+        out = Path(out_root) / movie.name
+        hull_dir = None
+        if export_hull:
+            hull_dir = out / "hull"
+            hull_dir.mkdir(parents=True, exist_ok=True)
+        kin, status, rec, secs = reconstruct_movie(movie, cfg, progress=progress,
+                                                   hull_dir=hull_dir)
+        table = _table(kin, movie, status)
+        n = movie.n_frames
+        missing = {k: int(np.sum(kin.quality[k] == "missing")) for k in kin.quality}
+        info = {
+            "movie": str(movie.path),
+            "calibration": str(movie.calibration_path),
+            "cameras": list(rec.names),
+            "frames": n,
+            "fps": movie.fps,
+            "onset_frame": movie.info.onset_frame,
+            "status_counts": {s: int(np.sum(status == s)) for s in sorted(set(status))},
+            "filled_frames": kin.filled,
+            "missing_frames": missing,
+            "hinges_body_mm": {k: np.round(v, 4).tolist() for k, v in kin.hinges.items()},
+            "wing_span_mm": {k: round(v, 4) for k, v in kin.span_mm.items()},
+            "segmentation": {nm: s.to_dict() for nm, s in zip(rec.names, rec.segmenters,
+                                                              strict=True)},
+            "settings": cfg.to_dict(),
+            "seconds": {k: round(v, 3) for k, v in secs.items()},
+            "frame_sets_per_second": round(n / max(secs["frames"], 1e-9), 2),
+        }
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "kinematics.csv", table.to_csv(index=False, float_format="%.6g"))
+    atomic_write_text(out / "reconstruction.json", json.dumps(info, indent=2) + "\n")
+    dt = time.perf_counter() - t0
+    log.info("%s: %d frames in %.1f s; filled %s; missing %s", movie.name, n, dt, kin.filled,
+             missing)
+    return ProcessResult(out, n, dt, n / max(secs["frames"], 1e-9), missing, kin.filled)
