@@ -42,6 +42,9 @@ class ReconstructionConfig:
         Share of the chord ahead of the span axis in that model.
     hinge_frames : int
         Sampled frames used to locate the wing hinges.
+    continuity_weight : float
+        When two wing rotations fit the silhouettes, the series is chosen for smoothness:
+        radians of jump worth one unit of fit score.
     hampel_window, hampel_sigmas : int, float
         Outlier rejection (frames each side, threshold in robust SDs).
     max_gap_frames : int
@@ -66,7 +69,8 @@ class ReconstructionConfig:
     min_span_fraction: float = 0.85
     chord_ratio: float = 0.28
     leading_edge_fraction: float = 0.4
-    hinge_frames: int = 24
+    hinge_frames: int = 16
+    continuity_weight: float = 20.0
     hampel_window: int = 7
     hampel_sigmas: float = 4.0
     max_gap_frames: int = 8

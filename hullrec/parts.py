@@ -22,7 +22,7 @@ and tail are known (``y_b = z_b × x_b``).
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import cv2
 import numpy as np
@@ -40,7 +40,7 @@ class WingPart:
     """One wing's voxels summarised (lab frame, mm; unit vectors).
 
     ``score`` is the silhouette fit of the chord (0..1, :mod:`hullrec.wingfit`), NaN when the
-    chord comes from the hull alone.
+    chord comes from the hull alone; ``alt_chord``/``alt_score`` the runner-up rotation.
     """
 
     count: int
@@ -50,6 +50,8 @@ class WingPart:
     chord: np.ndarray
     points: np.ndarray | None = None
     score: float = float("nan")
+    alt_chord: np.ndarray = field(default_factory=lambda: NAN3.copy())
+    alt_score: float = float("nan")
 
     @classmethod
     def missing(cls, count: int = 0) -> WingPart:
@@ -130,7 +132,7 @@ def _largest_group(index: np.ndarray) -> np.ndarray:
 
 
 def _wing(points: np.ndarray, centroid: np.ndarray, *, tip_fraction: float,
-          min_count: int, keep_points: bool) -> WingPart:
+          min_count: int, keep_points: bool, hull_chord: bool = True) -> WingPart:
     n = len(points)
     if n < min_count:
         return WingPart.missing(n)
@@ -148,9 +150,8 @@ def _wing(points: np.ndarray, centroid: np.ndarray, *, tip_fraction: float,
     t = q @ axis
     near = np.argpartition(t, k)[:k]
     root = points[near].mean(0)
-    span = _unit(tip - root)
-    return WingPart(n, tip, axis, root, _chord(points, root, span),
-                    points if keep_points else None)
+    chord = _chord(points, root, _unit(tip - root)) if hull_chord else NAN3
+    return WingPart(n, tip, axis, root, chord, points if keep_points else None)
 
 
 def _chord(points: np.ndarray, root: np.ndarray, span: np.ndarray, slices: int = 4,
@@ -185,7 +186,7 @@ def _chord(points: np.ndarray, root: np.ndarray, span: np.ndarray, slices: int =
     return _unit(c - np.dot(c, span) * span)
 
 
-def silhouette_axis(projections: np.ndarray, masks) -> np.ndarray:
+def silhouette_axis(projections: np.ndarray, silhouettes) -> np.ndarray:
     """Long body axis (unit, sign arbitrary) from the principal axes of 2D body silhouettes.
 
     Each camera's silhouette axis (the line through its centroid along its major axis)
@@ -197,7 +198,8 @@ def silhouette_axis(projections: np.ndarray, masks) -> np.ndarray:
     Parameters
     ----------
     projections : numpy.ndarray, shape (n_cams, 3, 4)
-    masks : sequence of numpy.ndarray, shape (H, W)
+    silhouettes : sequence of hullrec.segment.Silhouettes
+        Their ``body`` masks are used.
 
     Returns
     -------
@@ -205,11 +207,12 @@ def silhouette_axis(projections: np.ndarray, masks) -> np.ndarray:
         NaN when fewer than two views have an elongated silhouette.
     """
     rows = []
-    for p, m in zip(projections, masks, strict=True):
+    for p, sil in zip(projections, silhouettes, strict=True):
+        m, (r0, c0) = sil.crop("body")
         mo = cv2.moments(m, binaryImage=True)
         if mo["m00"] < 10:
             continue
-        cx, cy = mo["m10"] / mo["m00"], mo["m01"] / mo["m00"]
+        cx, cy = c0 + mo["m10"] / mo["m00"], r0 + mo["m01"] / mo["m00"]
         cov = np.array([[mo["mu20"], mo["mu11"]], [mo["mu11"], mo["mu02"]]]) / mo["m00"]
         w, v = np.linalg.eigh(cov)
         rows.append(_plane_of_line(p, (cx, cy), v[:, 1]) * (w[1] - w[0]) / (w[1] + w[0]))
@@ -227,7 +230,7 @@ def _plane_of_line(p: np.ndarray, centre, direction) -> np.ndarray:
     return plane[:3] / np.linalg.norm(plane[:3])
 
 
-def silhouette_pin(projections: np.ndarray, dark, body, *, margin_px: int = 3,
+def silhouette_pin(projections: np.ndarray, silhouettes, *, margin_px: int = 3,
                    min_px: int = 12) -> np.ndarray:
     """Direction of the pin (unit, sign arbitrary) from its 2D images.
 
@@ -243,7 +246,9 @@ def silhouette_pin(projections: np.ndarray, dark, body, *, margin_px: int = 3,
         NaN when fewer than two cameras see the pin clear of the body.
     """
     rows = []
-    for p, d, b in zip(projections, dark, body, strict=True):
+    for p, sil in zip(projections, silhouettes, strict=True):
+        d, (r0, c0) = sil.crop("dark")
+        b, _ = sil.crop("body")
         k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
         pin = d & (1 - cv2.dilate(b, k))
         n, labels, stats, _ = cv2.connectedComponentsWithStats(pin, connectivity=8)
@@ -254,7 +259,7 @@ def silhouette_pin(projections: np.ndarray, dark, body, *, margin_px: int = 3,
             continue
         x0, y0, w, h = stats[j, :4]
         ys, xs = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == j)
-        pts = np.column_stack([xs + x0, ys + y0]).astype(float)
+        pts = np.column_stack([xs + x0 + c0, ys + y0 + r0]).astype(float)
         m = pts.mean(0)
         q = pts - m
         ev, evec = np.linalg.eigh(q.T @ q / len(q))
@@ -271,7 +276,8 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
                   pin_direction: np.ndarray | None = None, near_voxels: int = 2,
                   min_body_voxels: int = 50,
                   min_pin_voxels: int = 12, min_wing_voxels: int = 30,
-                  tip_fraction: float = 0.03, keep_points: bool = False) -> FrameParts:
+                  tip_fraction: float = 0.03, keep_points: bool = False,
+                  hull_chord: bool = True) -> FrameParts:
     """Body, pin and wings of one hull (see the module notes).
 
     Parameters
@@ -291,6 +297,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
         Fraction of a wing's voxels, the farthest from the body centroid, averaged for the tip.
     keep_points : bool
         Keep each wing's voxel centres (for hull export and debugging).
+    hull_chord : bool
+        Estimate each wing's chord from its voxels (skip it when the chord is fitted to the
+        silhouettes instead, :mod:`hullrec.wingfit`).
     """
     body = hull.body
     if body.sum() < min_body_voxels:
@@ -341,7 +350,8 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
                           WingPart.missing(len(wpts)), WingPart.missing(0))
     side = d @ normal
     parts = [_wing(wpts[sel], centroid, tip_fraction=tip_fraction, min_count=min_wing_voxels,
-                   keep_points=keep_points) for sel in (side > 0, side <= 0)]
+                   keep_points=keep_points, hull_chord=hull_chord)
+             for sel in (side > 0, side <= 0)]
     if not pin_found:
         # hinges are dorsal: the wing roots decide the dorsal sign
         roots = [w.root for w in parts if np.isfinite(w.root).all()]

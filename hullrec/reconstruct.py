@@ -27,7 +27,7 @@ from .segment import (
     segment,
 )
 from .track import fit_hinge
-from .wingfit import fit_chord
+from .wingfit import fit_chord, fit_chords
 
 __all__ = [
     "FrameReconstructor",
@@ -57,19 +57,34 @@ class FrameResult:
 
 
 def _dark_centroid(frame: np.ndarray, seg: Segmenter) -> tuple[np.ndarray, bool] | None:
-    """Centroid (u, v) of the largest dark blob, and whether it touches the border."""
+    """Centroid (u, v) of the largest dark blob, and whether it touches the border.
+
+    Found on every 4th pixel and row (the cube around the fly is millimetres wide; this only
+    centres it), then refined on the full-resolution window around the blob.
+    """
     g = seg.gain(frame)
-    dark = (frame < g * seg._dark).astype(np.uint8)
-    n, _labels, stats, cents = cv2.connectedComponentsWithStats(dark, connectivity=8)
+    k = 4 if min(frame.shape) >= 128 else 1
+    small = (frame[::k, ::k] < g * seg._dark[::k, ::k]).astype(np.uint8)
+    n, _, stats, _ = cv2.connectedComponentsWithStats(small, connectivity=8)
     if n < 2:
         return None
-    k = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-    if stats[k, cv2.CC_STAT_AREA] < 6:
+    j = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    if stats[j, cv2.CC_STAT_AREA] * k * k < 6:
         return None
-    x, y, w, h = stats[k, :4]
+    x, y, w, h = stats[j, :4] * k
     H, W = frame.shape
-    edge = x <= 0 or y <= 0 or x + w >= W or y + h >= H
-    return cents[k], edge
+    r0, r1 = max(0, y - k), min(H, y + h + k)
+    c0, c1 = max(0, x - k), min(W, x + w + k)
+    win = frame[r0:r1, c0:c1] < g * seg._dark[r0:r1, c0:c1]
+    edge = r0 <= 0 or c0 <= 0 or r1 >= H or c1 >= W
+    if edge:
+        edge = bool(win[0].any() or win[-1].any() or win[:, 0].any() or win[:, -1].any()) \
+            and (r0 <= 0 and win[0].any() or r1 >= H and win[-1].any()
+                 or c0 <= 0 and win[:, 0].any() or c1 >= W and win[:, -1].any())
+    m = cv2.moments(win.astype(np.uint8), binaryImage=True)
+    if m["m00"] < 6:
+        return None
+    return np.array([c0 + m["m10"] / m["m00"], r0 + m["m01"] / m["m00"]]), bool(edge)
 
 
 def locate_fly(p: np.ndarray, frames: Sequence[np.ndarray], segs: Sequence[Segmenter]):
@@ -153,11 +168,12 @@ class FrameReconstructor:
                             [s.body for s in sil])
         hull = carve(self.projections, full, centre=centre, half_size_mm=cfg.cube_half_mm,
                      voxel_mm=cfg.voxel_mm, levels=cfg.levels, dark=dark, body=body)
-        axis = silhouette_axis(self.projections, body)
-        pin = silhouette_pin(self.projections, dark, body,
+        axis = silhouette_axis(self.projections, sil)
+        pin = silhouette_pin(self.projections, sil,
                              margin_px=max(1, max(s.open_px for s in self.segmenters) // 2))
         parts = measure_parts(hull, axis=axis, pin_direction=pin, near_voxels=cfg.near_voxels,
-                              tip_fraction=cfg.tip_fraction, keep_points=keep_points)
+                              tip_fraction=cfg.tip_fraction, keep_points=keep_points,
+                              hull_chord=self.hinges is None)
         if not np.isfinite(parts.centroid).all():
             return FrameResult(parts, "no-body", centre, hull if keep_hull else None)
         parts = replace(parts, axis=orient_axis(parts, prev_axis))
@@ -171,18 +187,28 @@ class FrameReconstructor:
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
             return parts
-        out = {}
+        ends = {}
         for key in ("a", "b"):
             w = getattr(parts, key)
             side = wing_side(parts, key, rot)
-            if side is None or not np.isfinite(w.tip).all():
+            if side is not None and np.isfinite(w.tip).all():
+                ends[key] = (parts.centroid + rot @ self.hinges[side], w.tip)
+        out = {}
+        for key, other in (("a", "b"), ("b", "a")):
+            w = getattr(parts, key)
+            if key not in ends:
                 out[key] = w
                 continue
-            hinge = parts.centroid + rot @ self.hinges[side]
-            c, score = fit_chord(self.projections, full, dark, hinge, w.tip,
-                                 chord_ratio=self.config.chord_ratio,
-                                 leading_edge_fraction=self.config.leading_edge_fraction)
-            out[key] = replace(w, chord=c, score=score) if np.isfinite(c).all() else w
+            hinge, tip = ends[key]
+            found = fit_chords(self.projections, full, dark, hinge, tip,
+                               chord_ratio=self.config.chord_ratio,
+                               leading_edge_fraction=self.config.leading_edge_fraction,
+                               other=ends.get(other), n=2)
+            if found:
+                w = replace(w, chord=found[0][0], score=found[0][1])
+            if len(found) > 1:
+                w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
+            out[key] = w
         return replace(parts, a=out["a"], b=out["b"])
 
 
@@ -216,7 +242,7 @@ def wing_side(parts: FrameParts, key: str, rot: np.ndarray) -> str | None:
     return "left" if (key == "a") == a_left else "right"
 
 
-def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02, 0.01)) -> np.ndarray:
+def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray:
     """Coordinate search of the hinge (body coordinates) that maximises ``score``."""
     h, best = h0.copy(), score(h0)
     for step in steps:
@@ -268,7 +294,7 @@ def fit_hinges(recon: FrameReconstructor, samples: list) -> dict:
                                   [s.dark for s in sil], c + rot @ h, w.tip,
                                   chord_ratio=cfg.chord_ratio,
                                   leading_edge_fraction=cfg.leading_edge_fraction,
-                                  coarse_deg=10.0, fine_deg=2.0)
+                                  coarse_deg=15.0, fine_deg=3.0)
                 total += sc
             return total / len(items)
 
@@ -276,36 +302,31 @@ def fit_hinges(recon: FrameReconstructor, samples: list) -> dict:
     return hinges
 
 
-def _sample_indices(n: int, k: int) -> np.ndarray:
-    return np.unique(np.linspace(0, n - 1, min(n, k)).round().astype(int))
-
-
-def fit_reconstructor(calibration: Calibration, read, n_frames: int,
+def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.ndarray]],
                       config: ReconstructionConfig | None = None) -> FrameReconstructor:
-    """Fit the per-movie models (backgrounds, contrast levels, pin opening) from the movie.
+    """Fit the per-movie models (backgrounds, contrast levels, pin opening, wing hinges).
 
     Parameters
     ----------
     calibration : Calibration
         Cameras in calibration order (any frame; ``up`` is used to level it).
-    read : callable
-        ``read(i)`` returns frame ``i`` of every camera (a list of 2D arrays).
-    n_frames : int
+    samples : sequence of frame sets
+        Frame sets spread through the movie (each one 2D frame per camera, calibration
+        order), e.g. from :meth:`pipeline.moviedir.Movie.sample`; 30 or more.
     config : ReconstructionConfig, optional
 
     Raises
     ------
     segment.BackgroundError
-        No fly in some camera (the message names it).
+        No fly in some camera, or wings found too rarely (the message says which).
     """
     cfg = config or ReconstructionConfig()
     level, r_up = to_z_up(calibration)
     p = projection_matrices(level.dlt)
-    idx = _sample_indices(n_frames, cfg.background_frames)
-    stacks = [[] for _ in calibration.cameras]
-    for i in idx:
-        for c, f in enumerate(read(int(i))):
-            stacks[c].append(f)
+    if len(samples) < 3:
+        raise BackgroundError("need at least 3 frame sets to model the background")
+    stacks = [[fs[c] for fs in samples] for c in range(len(calibration.cameras))]
+    idx = np.arange(len(samples))
     segs = []
     for c, cam in enumerate(calibration.cameras):
         frames = np.stack(stacks[c])

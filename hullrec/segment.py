@@ -66,7 +66,13 @@ def estimate_background(frames: np.ndarray, percentile: float = 90.0) -> np.ndar
     bright = np.percentile(frames, percentile, axis=0).astype(np.float32)
     h, w = bright.shape
     # Smooth illumination survives a flat closing; the always-covered fly does not.
-    closed = cv2.morphologyEx(bright, cv2.MORPH_CLOSE, _disk(max(15, min(h, w) // 4)))
+    # (at a quarter of the resolution: the closing is smooth, and a large disk is slow)
+    k = 4 if min(h, w) >= 128 else 1
+    small = cv2.resize(bright, (w // k, h // k), interpolation=cv2.INTER_AREA) if k > 1 \
+        else bright
+    closed = cv2.morphologyEx(small, cv2.MORPH_CLOSE, _disk(max(5, min(h, w) // (4 * k))))
+    if k > 1:
+        closed = np.maximum(cv2.resize(closed, (w, h), interpolation=cv2.INTER_LINEAR), bright)
     dark_always = (bright < 0.85 * closed).astype(np.uint8)
     if dark_always.any():
         # Only fill where the fly also moved (dust and fixed specks stay in the background).
@@ -188,12 +194,22 @@ class Silhouettes:
     """The three masks of one camera frame, ``uint8`` 0/1 arrays of shape (H, W).
 
     ``full``: the whole fly (body, pin, wings, legs); ``dark``: body and pin (no translucent
-    wing); ``body``: the dark mask without thin parts (the pin, legs).
+    wing); ``body``: the dark mask without thin parts (the pin, legs). ``roi`` ``(r0, r1, c0,
+    c1)``: the window that was segmented (the masks are 0 outside it).
     """
 
     full: np.ndarray
     dark: np.ndarray
     body: np.ndarray
+    roi: tuple[int, int, int, int] | None = None
+
+    def crop(self, name: str) -> tuple[np.ndarray, tuple[int, int]]:
+        """The mask ``name`` inside the segmented window, and the window's (row, col) offset."""
+        m = getattr(self, name)
+        if self.roi is None:
+            return m, (0, 0)
+        r0, r1, c0, c1 = self.roi
+        return m[r0:r1, c0:c1], (r0, c0)
 
 
 def _fill_holes(mask: np.ndarray) -> np.ndarray:
@@ -230,7 +246,7 @@ def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
         z = np.zeros(frame.shape, np.uint8)
         z[r0:r1, c0:c1] = m
         out.append(z)
-    return Silhouettes(*out)
+    return Silhouettes(*out, roi=(r0, r1, c0, c1))
 
 
 def _clean(mask: np.ndarray) -> np.ndarray:

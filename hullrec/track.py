@@ -34,7 +34,7 @@ from .angles import body_angles, stroke_plane_rotation, wing_angles
 from .config import ReconstructionConfig
 from .parts import FrameParts
 
-__all__ = ["Kinematics", "fit_hinge", "hampel", "track"]
+__all__ = ["Kinematics", "choose_by_continuity", "fit_hinge", "hampel", "track"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -143,22 +143,30 @@ def hampel(x: np.ndarray, half_window: int, sigmas: float) -> np.ndarray:
         return np.abs(x - med) > sigmas * np.maximum(mad, 1e-9) + 1e-12
 
 
-def _fill(x: np.ndarray, max_gap: int) -> tuple[np.ndarray, np.ndarray]:
-    """Interpolate interior NaN gaps up to ``max_gap`` frames (cubic); returns (x, filled)."""
+def _fill(x: np.ndarray, max_gap: int, context: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Interpolate interior NaN gaps up to ``max_gap`` frames; returns (x, filled).
+
+    Each gap is bridged by a cubic spline through up to ``context`` measured frames on either
+    side, so that a gap at a stroke reversal is filled with a turning point rather than
+    flattened (a monotone interpolant would cut the reversal short).
+    """
     x = x.copy()
     bad = ~np.isfinite(x)
     filled = np.zeros(len(x), bool)
-    good = np.flatnonzero(~bad)
-    if len(good) < 4 or not bad.any():
+    if not bad.any() or bad.all():
         return x, filled
-    # gaps
     d = np.diff(np.r_[0, bad.astype(int), 0])
     starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
-    spline = interpolate.PchipInterpolator(good, x[good], extrapolate=False)
+    good = np.flatnonzero(~bad)
     for a, b in zip(starts, stops, strict=True):
         if a == 0 or b == len(x) or b - a > max_gap:
             continue
-        x[a:b] = spline(np.arange(a, b))
+        left = good[good < a][-context:]
+        right = good[good >= b][:context]
+        if len(left) < 2 or len(right) < 2:
+            continue
+        knots = np.r_[left, right]
+        x[a:b] = interpolate.CubicSpline(knots, x[knots])(np.arange(a, b))
         filled[a:b] = True
     return x, filled
 
@@ -223,7 +231,9 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     sides = {}
     for key in ("a", "b"):
         sides[key] = {f: _stack(parts, lambda p, k=key, f=f: getattr(getattr(p, k), f))
-                      for f in ("tip", "axis", "root", "chord")}
+                      for f in ("tip", "axis", "root", "chord", "alt_chord")}
+        for f in ("score", "alt_score"):
+            sides[key][f] = np.array([getattr(getattr(p, key), f) for p in parts], float)
         sides[key]["count"] = np.array([getattr(p, key).count for p in parts])
     body_count = np.array([p.body_count for p in parts])
 
@@ -245,7 +255,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         pick = a_is_left if side == "left" else ~a_is_left
         wing[side] = {f: np.where(pick[:, None] if sides["a"][f].ndim == 2 else pick,
                                   sides["a"][f], sides["b"][f])
-                      for f in ("tip", "axis", "root", "chord", "count")}
+                      for f in ("tip", "axis", "root", "chord", "alt_chord", "count",
+                                "score", "alt_score")}
     # 3. hinges in body coordinates
     rt = np.transpose(rot, (0, 2, 1))
     found, span_mm, wing_angle = {}, {}, {}
@@ -267,12 +278,18 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         span_mm[side] = float(np.nanmedian(length[ok])) if ok.any() else float("nan")
         ok &= length >= cfg.min_span_fraction * span_mm[side]
         s = _unit(span)
-        c = w["chord"] - np.sum(w["chord"] * s, 1, keepdims=True) * s
-        c = _unit(c)
-        phi, theta, eta = wing_angles(np.where(ok[:, None], s, [1.0, 0, 0]),
-                                      np.where(ok[:, None], c, [0, 0, 1.0]), r_sp, side)
-        # leading edge dorsal: eta in (0, 180)
-        eta = np.where(eta < 0, eta + np.pi, eta)
+        etas = []
+        for key in ("chord", "alt_chord"):
+            c = _unit(w[key] - np.sum(w[key] * s, 1, keepdims=True) * s)
+            fin = ok & np.isfinite(c).all(1)
+            phi, theta, eta = wing_angles(np.where(ok[:, None], s, [1.0, 0, 0]),
+                                          np.where(fin[:, None], c, [0, 0, 1.0]), r_sp, side)
+            # leading edge dorsal: eta in (0, 180)
+            etas.append(np.where(fin, np.where(eta < 0, eta + np.pi, eta), np.nan))
+        cand = np.column_stack(etas)
+        score = np.column_stack([w["score"], w["alt_score"]])
+        pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight)
+        eta = np.take_along_axis(cand, pick[:, None], 1)[:, 0]
         wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
         wing[side]["ok"] = ok
 
@@ -314,6 +331,45 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     return Kinematics(position=pos, yaw=yaw_s, pitch=pitch_s, roll=roll_s, wings=wings_out,
                       quality=quality, counts=counts, hinges=found, span_mm=span_mm,
                       filled=filled_count)
+
+
+def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
+                         weight: float = 20.0) -> np.ndarray:
+    """Pick one candidate per frame so that the series is smooth and fits well (Viterbi).
+
+    Parameters
+    ----------
+    candidates : numpy.ndarray, shape (n, k)
+        Candidate values per frame (radians), NaN where absent.
+    scores : numpy.ndarray, shape (n, k)
+        Their fit scores (higher is better; NaN = not scored).
+    weight : float
+        Radians of jump worth one unit of score.
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (n,)
+        Index of the chosen candidate (0 where a frame has none).
+    """
+    n, k = candidates.shape
+    choice = np.zeros(n, int)
+    have = np.isfinite(candidates)
+    sc = np.where(np.isfinite(scores), scores, 0.0)
+    best = np.max(np.where(have, sc, -np.inf), axis=1, keepdims=True)
+    node = np.where(have, weight * (best - sc), np.inf)
+    for start, stop in _runs(have.any(1), 0):
+        cost = node[start].copy()
+        back = np.zeros((stop - start, k), int)
+        for t in range(start + 1, stop):
+            jump = np.abs(candidates[t][:, None] - candidates[t - 1][None, :])
+            total = cost[None, :] + np.where(np.isfinite(jump), jump, np.inf)
+            back[t - start] = np.argmin(total, axis=1)
+            cost = total[np.arange(k), back[t - start]] + node[t]
+        j = int(np.argmin(cost))
+        for t in range(stop - 1, start - 1, -1):
+            choice[t] = j
+            j = int(back[t - start][j])
+    return choice
 
 
 def _unwrap(a: np.ndarray) -> np.ndarray:

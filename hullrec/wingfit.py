@@ -23,7 +23,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["fit_chord"]
+__all__ = ["fit_chord", "fit_chords"]
 
 # points spread evenly over the unit disk (sunflower), for precision
 _K = 64
@@ -39,11 +39,33 @@ def _jacobian(p: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return uv, j
 
 
-def fit_chord(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
-              root: np.ndarray, tip: np.ndarray, *, chord_ratio: float = 0.28,
-              leading_edge_fraction: float = 0.4, coarse_deg: float = 6.0,
-              fine_deg: float = 1.0) -> tuple[np.ndarray, float]:
-    """Chord direction of a wing from the silhouettes.
+def _uv(p: np.ndarray, x: np.ndarray) -> np.ndarray:
+    h = p @ np.append(x, 1.0)
+    return h[:2] / h[2]
+
+
+def _segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Distance of 2D points ``(n, 2)`` to the segment ``a``–``b``."""
+    d = b - a
+    t = np.clip((pts - a) @ d / max(float(d @ d), 1e-12), 0.0, 1.0)
+    return np.linalg.norm(pts - a - t[:, None] * d, axis=1)
+
+
+def fit_chord(projections, full, dark, root, tip, **kw) -> tuple[np.ndarray, float]:
+    """The best chord of :func:`fit_chords` and its score (NaN chord and 0 if none)."""
+    found = fit_chords(projections, full, dark, root, tip, n=1, **kw)
+    return found[0] if found else (np.full(3, np.nan), 0.0)
+
+
+def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
+               root: np.ndarray, tip: np.ndarray, *, chord_ratio: float = 0.28,
+               leading_edge_fraction: float = 0.4, coarse_deg: float = 6.0,
+               fine_deg: float = 1.0, other=None, n: int = 2,
+               min_separation_deg: float = 20.0) -> list[tuple[np.ndarray, float]]:
+    """Chord directions of a wing that fit the silhouettes: the best, and runners-up.
+
+    Some views leave two rotations about the span nearly equally good (mirror images of each
+    other for the cameras); the runner-up lets the tracking choose by continuity.
 
     Parameters
     ----------
@@ -57,19 +79,23 @@ def fit_chord(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequenc
     leading_edge_fraction : float
         Share of the chord ahead of the span axis (the planform's centre lies behind the axis
         by ``(0.5 - fraction) × chord``), which makes the fit tell leading from trailing edge.
+    other : (root, tip) of the other wing, optional
+        Silhouette pixels nearer (by more than half a chord) to the other wing's span, in the
+        image, are not this wing's.
+
+    n : int
+        Candidates returned at most (distinct local maxima, ``min_separation_deg`` apart).
 
     Returns
     -------
-    chord : numpy.ndarray, shape (3,)
-        Unit chord (trailing to leading edge), orthogonal to ``tip - root``; NaN if not
-        fitted.
-    score : float
-        Mean F1 over cameras of the best candidate (0..1).
+    list of (chord, score)
+        Best first. ``chord``: unit vector (trailing to leading edge), orthogonal to
+        ``tip - root``; ``score``: mean F1 over cameras (0..1). Empty if nothing to fit.
     """
     span = tip - root
     length = np.linalg.norm(span)
     if not np.isfinite(length) or length <= 0:
-        return np.full(3, np.nan), 0.0
+        return []
     s = span / length
     u1 = np.cross(s, [1.0, 0, 0] if abs(s[0]) < 0.9 else [0, 1.0, 0])
     u1 /= np.linalg.norm(u1)
@@ -87,11 +113,18 @@ def fit_chord(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequenc
             continue
         win = (f[r0:r1, c0:c1] > 0) & (d[r0:r1, c0:c1] == 0)
         ys, xs = np.nonzero(win)
-        pts = np.column_stack([xs + c0, ys + r0]).astype(float) - m
+        pts = np.column_stack([xs + c0, ys + r0]).astype(float)
+        if other is not None and np.isfinite(other[0]).all() and np.isfinite(other[1]).all():
+            mine = _segment_distance(pts, _uv(p, root), _uv(p, tip))
+            theirs = _segment_distance(pts, _uv(p, other[0]), _uv(p, other[1]))
+            # where the wings overlap in this view the pixels belong to both: only pixels
+            # clearly nearer the other wing (by half a chord) are left out
+            pts = pts[mine <= theirs + b * np.linalg.norm(j, 2)]
+        pts = pts - m
         pts = pts[np.sum(pts**2, 1) <= reach**2]
         views.append((f, m, j, pts))
     if not views:
-        return np.full(3, np.nan), 0.0
+        return []
 
     def score(psi: np.ndarray) -> np.ndarray:
         c = np.cos(psi)[:, None] * u1 + np.sin(psi)[:, None] * u2  # (k, 3)
@@ -127,17 +160,30 @@ def fit_chord(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequenc
 
     psi = np.deg2rad(np.arange(0.0, 360.0, coarse_deg))
     sc = score(psi)
-    best = psi[np.argmax(sc)]
-    fine = best + np.deg2rad(np.arange(-coarse_deg, coarse_deg + 1e-9, fine_deg))
-    sf = score(fine)
-    k = int(np.argmax(sf))
-    # parabolic peak between the fine samples
-    if 0 < k < len(fine) - 1:
-        y0, y1, y2 = sf[k - 1], sf[k], sf[k + 1]
-        den = y0 - 2 * y1 + y2
-        step = 0.5 * (y0 - y2) / den if den < 0 else 0.0
-        best = fine[k] + np.clip(step, -1, 1) * np.deg2rad(fine_deg)
-    else:
+    half = len(psi) // 2
+    folded = np.maximum(sc[:half], sc[half:2 * half])  # the chord as an axis (mod 180°)
+    peaks = [i for i in range(half)
+             if folded[i] >= folded[i - 1] and folded[i] >= folded[(i + 1) % half]]
+    peaks.sort(key=lambda i: -folded[i])
+    chosen = []
+    for i in peaks:
+        if all(min(abs(i - j), half - abs(i - j)) * coarse_deg >= min_separation_deg
+               for j in chosen):
+            chosen.append(i)
+        if len(chosen) == n:
+            break
+    out = []
+    for i in chosen:
+        start = psi[i] if sc[i] >= sc[i + half] else psi[i + half]
+        fine = start + np.deg2rad(np.arange(-coarse_deg, coarse_deg + 1e-9, fine_deg))
+        sf = score(fine)
+        k = int(np.argmax(sf))
         best = fine[k]
-    c = np.cos(best) * u1 + np.sin(best) * u2
-    return c, float(sf[k])
+        if 0 < k < len(fine) - 1:  # parabolic peak between the fine samples
+            y0, y1, y2 = sf[k - 1], sf[k], sf[k + 1]
+            den = y0 - 2 * y1 + y2
+            if den < 0:
+                best += np.clip(0.5 * (y0 - y2) / den, -1, 1) * np.deg2rad(fine_deg)
+        out.append((np.cos(best) * u1 + np.sin(best) * u2, float(sf[k])))
+    out.sort(key=lambda cs: -cs[1])
+    return out

@@ -20,6 +20,8 @@ from pathlib import Path
 
 from calibration import Calibration, CalibrationError, read_calibration, read_hedrick_csv
 
+import numpy as np
+
 from .errors import InputError
 from .movies import IMAGE_SUFFIXES, VIDEO_SUFFIXES, CameraReader, open_camera
 
@@ -210,6 +212,25 @@ class Movie:
     def read(self, i: int) -> list:
         """Frame ``i`` of every camera, in calibration order."""
         return [r.read(i) for r in self.readers.values()]
+
+    def sample(self, k: int, video_span: int = 512) -> tuple[np.ndarray, list[list]]:
+        """About ``k`` frame sets spread through the movie, for the background model.
+
+        Video files can only be read from their start, so for them the samples are spread
+        over the first ``video_span`` frames; ``.cine`` files and image folders are sampled
+        through the whole movie.
+
+        Returns
+        -------
+        indices : numpy.ndarray of int
+        frames : list (per index) of lists (per camera) of 2D arrays
+        """
+        span = self.n_frames
+        if not all(r.random_access for r in self.readers.values()):
+            span = min(span, max(video_span, k))
+        idx = np.unique(np.linspace(0, span - 1, min(span, k)).round().astype(int))
+        per_cam = [r.sample(idx) for r in self.readers.values()]
+        return idx, [list(fs) for fs in zip(*per_cam, strict=True)]
 
 
 def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = None) -> Movie:

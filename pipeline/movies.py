@@ -188,6 +188,13 @@ class CameraReader:
         for i in range(self.n_frames):
             yield self.read(i)
 
+    #: Whether any frame can be read quickly (a video file must be decoded from its start).
+    random_access: bool = True
+
+    def sample(self, indices) -> list[np.ndarray]:
+        """Frames at ``indices`` (sorted, unique)."""
+        return [self.read(int(i)) for i in indices]
+
     def close(self) -> None:
         pass
 
@@ -210,8 +217,11 @@ class CameraReader:
 class VideoReader(CameraReader):
     """Any video OpenCV reads (FFV1/PNG-in-AVI from ``hullrec generate``, MJPEG, H.264...).
 
-    Sequential reads are fast; a jump seeks (cheap for intra-only codecs such as FFV1).
+    Sequential reads are fast; a jump backwards or far forwards makes OpenCV decode from the
+    start, so :meth:`sample` reads sequentially and callers should sample near the start.
     """
+
+    random_access = False
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
@@ -254,6 +264,25 @@ class VideoReader(CameraReader):
             raise self._bad(i, f"frame size changes to {frame.shape}")
         self._cache = (i, frame)
         return frame
+
+    def sample(self, indices) -> list[np.ndarray]:
+        want = sorted({int(i) for i in indices})
+        if not want:
+            return []
+        for i in want:
+            self._check(i)
+        if self._next < 0 or self._next > want[0]:
+            self._cap.set(cv2.CAP_PROP_POS_FRAMES, 0)
+            self._next = 0
+        targets, out = set(want), []
+        for i in range(self._next, want[-1] + 1):
+            if i in targets:
+                out.append(self.read(i))
+            elif not self._cap.grab():
+                raise self._bad(i, "cannot decode the frame")
+            else:
+                self._next = i + 1
+        return out
 
     def close(self) -> None:
         if self._cap is not None:

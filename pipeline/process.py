@@ -62,8 +62,8 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
     try:
-        rec: FrameReconstructor = fit_reconstructor(movie.calibration, movie.read,
-                                                    movie.n_frames, cfg)
+        _, samples = movie.sample(cfg.background_frames)
+        rec: FrameReconstructor = fit_reconstructor(movie.calibration, samples, cfg)
     except BackgroundError as exc:
         raise InputError(f"{movie.path}: {exc}") from None
     t1 = time.perf_counter()

@@ -1,0 +1,86 @@
+"""Accuracy of a kinematics table against the simulator's ``truth.csv``.
+
+Used by the tests and by ``bench/reconstruction.py``. Errors are measured frame by frame
+over the frames where both tables have the quantity (angles wrapped to (-180, 180]), and the
+front stroke angle per wingbeat: the minimum stroke angle between successive front flips of
+the true stroke.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy.signal import argrelextrema
+
+from .tables import wrap_deg
+
+__all__ = ["ACCURACY_FLOORS", "accuracy", "front_stroke_per_beat"]
+
+#: The issue's floors (RMS): degrees, µm, and the largest share of frames with a wing NaN.
+ACCURACY_FLOORS = {
+    "body_pitch_deg": 1.0, "body_yaw_deg": 1.0, "body_roll_deg": 3.0, "position_um": 30.0,
+    "stroke_deg": 2.0, "deviation_deg": 2.0, "wing_pitch_deg": 5.0, "phi_front_deg": 1.5,
+    "wing_missing_fraction": 0.05,
+}  # fmt: skip
+
+
+def _rms(x) -> float:
+    x = np.asarray(x, dtype=float)
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x**2))) if len(x) else float("nan")
+
+
+def front_stroke_per_beat(stroke_deg: np.ndarray, beats: np.ndarray) -> np.ndarray:
+    """Minimum of a stroke series within each beat ``[beats[k], beats[k+1])`` (NaN-aware)."""
+    out = np.full(len(beats) - 1, np.nan)
+    for k, (a, b) in enumerate(zip(beats[:-1], beats[1:], strict=True)):
+        seg = stroke_deg[a:b]
+        if np.isfinite(seg).sum() >= 0.8 * len(seg):
+            out[k] = np.nanmin(seg)
+    return out
+
+
+def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
+    """RMS errors of ``measured`` (a ``kinematics.csv`` table) against ``truth``.
+
+    Returns
+    -------
+    dict
+        ``position_um`` (3D RMS distance), ``body_yaw_deg``, ``body_pitch_deg``,
+        ``body_roll_deg``, ``stroke_deg``, ``deviation_deg``, ``wing_pitch_deg`` (both wings
+        pooled), per-wing entries ``left_stroke_deg``..., ``phi_front_deg`` (per wingbeat),
+        ``wing_missing_fraction`` (frames with a wing angle NaN, the worse wing) and
+        ``n_frames``.
+    """
+    m = measured.set_index("frame")
+    t = truth.set_index("frame").reindex(m.index)
+    out: dict = {"n_frames": len(m)}
+    d = m[["x_mm", "y_mm", "z_mm"]].to_numpy() - t[["x_mm", "y_mm", "z_mm"]].to_numpy()
+    out["position_um"] = 1e3 * _rms(np.linalg.norm(d, axis=1))
+    for q in ("body_yaw_deg", "body_pitch_deg", "body_roll_deg"):
+        out[q] = _rms(wrap_deg(m[q] - t[q]))
+    pooled: dict = {"stroke": [], "deviation": [], "pitch": []}
+    missing = []
+    for side in ("left", "right"):
+        for q in ("stroke", "deviation", "pitch"):
+            e = wrap_deg(m[f"{side}_{q}_deg"] - t[f"{side}_{q}_deg"])
+            out[f"{side}_{q}_deg"] = _rms(e)
+            pooled[q].append(e)
+        missing.append(float(np.mean(~np.isfinite(m[f"{side}_stroke_deg"].to_numpy())
+                                     | ~np.isfinite(m[f"{side}_pitch_deg"].to_numpy()))))
+    out["stroke_deg"] = _rms(np.concatenate(pooled["stroke"]))
+    out["deviation_deg"] = _rms(np.concatenate(pooled["deviation"]))
+    out["wing_pitch_deg"] = _rms(np.concatenate(pooled["pitch"]))
+    out["wing_missing_fraction"] = max(missing)
+    # front flips of the true stroke: local minima of the left stroke angle
+    ts = t["left_stroke_deg"].to_numpy()
+    beats = argrelextrema(ts, np.less_equal, order=3)[0]
+    beats = beats[(beats > 0) & (beats < len(ts) - 1)]
+    errs = []
+    if len(beats) >= 2:
+        for side in ("left", "right"):
+            true_front = front_stroke_per_beat(t[f"{side}_stroke_deg"].to_numpy(), beats)
+            meas_front = front_stroke_per_beat(m[f"{side}_stroke_deg"].to_numpy(), beats)
+            errs.append(meas_front - true_front)
+    out["phi_front_deg"] = _rms(np.concatenate(errs)) if errs else float("nan")
+    return out
