@@ -20,7 +20,8 @@ from pipeline.sim.generate import GenerateOptions, generate_movie
 from pipeline.sim.scenarios import SCENARIOS
 
 COLUMNS = [("position_um", "pos µm"), ("body_yaw_deg", "yaw"), ("body_pitch_deg", "pitch"),
-           ("body_roll_deg", "roll"), ("stroke_deg", "stroke"), ("deviation_deg", "dev"),
+           ("body_roll_deg", "roll"), ("body_rotation_deg", "rot"), ("stroke_deg", "stroke"),
+           ("deviation_deg", "dev"),
            ("wing_pitch_deg", "w.pitch"), ("phi_front_deg", "φ_front"),
            ("wing_missing_fraction", "NaN %")]
 
@@ -55,14 +56,15 @@ def main():
     print(head)
     print(f"{'floor':18s}" + "".join(
         f"{ACCURACY_FLOORS[k] * (100 if k == 'wing_missing_fraction' else 1):9.2f}"
-        for k, _ in COLUMNS))
+        if k in ACCURACY_FLOORS else f"{'-':>9s}" for k, _ in COLUMNS))
     for r in rows:
         vals = "".join(f"{r[k] * (100 if k == 'wing_missing_fraction' else 1):9.2f}"
                        for k, _ in COLUMNS)
         print(f"{r['scenario']:18s}{vals}{r['filled']:8d}{r['fps']:7.1f}")
-    print(f"\n(angles: RMS degrees; position: RMS 3D distance; NaN %: frames with a wing not "
-          f"measured; filled: wing and body frames interpolated; fps: frame sets per second "
-          f"of the per-frame chain; movies in {root})")
+    print(f"\n(angles: RMS degrees, yaw and roll where |pitch| < 75°, rot: angle between "
+          f"measured and true body frames; position: RMS 3D distance; NaN %: frames with a "
+          f"wing not measured; filled: wing and body frames interpolated; fps: frame sets "
+          f"per second of the per-frame chain; movies in {root})")
 
 
 if __name__ == "__main__":

@@ -119,7 +119,7 @@ def carve(projections: np.ndarray, full: Sequence[np.ndarray], *, centre, half_s
     n_cams = len(p)
     centre = np.asarray(centre, dtype=float)
     top = voxel_mm * 2 ** (levels - 1)
-    n_top = max(1, int(np.ceil(2 * half_size_mm / top)))
+    n_top = max(1, int(np.ceil(2 * half_size_mm / top - 1e-9)))
     n_fine = n_top * 2 ** (levels - 1)
     origin = centre - (n_fine - 1) / 2 * voxel_mm  # centre of fine voxel (0, 0, 0)
     p_stack = p.reshape(-1, 4)
@@ -183,7 +183,7 @@ def carve_naive(projections: np.ndarray, full: Sequence[np.ndarray], *, centre,
     For tests and the speed benchmark. Returns the occupied voxel centres ``(N, 3)``.
     """
     p_stack = np.asarray(projections, dtype=float).reshape(-1, 4)
-    n = int(np.ceil(2 * half_size_mm / voxel_mm))
+    n = max(1, int(np.ceil(2 * half_size_mm / voxel_mm - 1e-9)))
     ax = (np.arange(n) - (n - 1) / 2) * voxel_mm
     x = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3) + centre
     u, v = _project(p_stack, x)

@@ -15,10 +15,12 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
 4. **Wing vectors**: span = hinge → tip; chord = the wing's chord direction orthogonalised to
    the span, signed so that the leading edge is dorsal (``0 < η < 180°``); wing angles by
    :func:`hullrec.angles.wing_angles`.
-5. **Cleaning**: a wing with too few voxels, or whose tip is much nearer its hinge than usual,
-   is not measured (NaN); Hampel outlier rejection; gaps up to ``max_gap_frames`` are
-   interpolated and flagged ``filled``; zero-phase smoothing (Butterworth ``sosfiltfilt`` for the
-   body, Savitzky–Golay for the wings) on each run of measured frames.
+5. **Cleaning**: the body position and the body frame's axes (not its Euler angles, which
+   swing by 180° near ±90° pitch) are filtered; a wing with too few voxels, or whose tip is
+   much nearer its hinge than usual, is not measured (NaN); Hampel outlier rejection; gaps up
+   to ``max_gap_frames`` are interpolated and flagged ``filled``; zero-phase smoothing
+   (Butterworth ``sosfiltfilt`` for the body, Savitzky–Golay for the wings) on each run of
+   measured frames.
 """
 
 from __future__ import annotations
@@ -239,7 +241,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
 
     # 1. head and tail: wing roots are anterior of the centroid
     roots = np.stack([sides[k]["root"] - centroid for k in ("a", "b")])
-    with np.errstate(invalid="ignore"):
+    with warnings.catch_warnings(), np.errstate(invalid="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)  # frames without wings
         vote = np.nanmean(np.sum(roots * axis[None], -1), axis=0) if n else np.zeros(0)
     xb = _unit(_orient_axes(axis, vote, 3 * cfg.max_gap_frames))
     # 2. body frame
@@ -247,8 +250,6 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     yb = np.cross(zb, xb)
     rot = np.stack([xb, yb, zb], axis=-1)
     body_ok = np.isfinite(rot).all((1, 2)) & np.isfinite(centroid).all(1)
-    yaw, pitch, roll = (np.where(body_ok, a, np.nan) for a in body_angles(np.where(
-        body_ok[:, None, None], rot, np.eye(3))))
     a_is_left = np.sum(normal * yb, 1) > 0
     wing = {}
     for side in ("left", "right"):
@@ -297,18 +298,27 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     quality, filled_count = {}, {}
     bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
     body_filled = np.zeros(n, bool)
-    yaw_u = yaw.copy()
-    fin = np.isfinite(yaw)
-    yaw_u[fin] = np.unwrap(yaw[fin])
+    # Smooth the body frame's axes rather than Euler angles: yaw and roll swing by 180° as the
+    # pitch nears ±90°, which no filter of the angles themselves can follow.
     out_body = []
-    for k, series in enumerate([centroid[:, 0], centroid[:, 1], centroid[:, 2], yaw_u, pitch,
-                                roll]):
-        cut = cfg.roll_cutoff_hz if k == 5 else cfg.body_cutoff_hz
-        x, f = _clean(series, cfg, fps, "butter", cutoff=cut)
+    ok3 = body_ok[:, None]
+    series = [centroid[:, k] for k in range(3)] + \
+        [np.where(ok3, xb, np.nan)[:, k] for k in range(3)] + \
+        [np.where(ok3, zb, np.nan)[:, k] for k in range(3)]
+    for k, x in enumerate(series):
+        cut = cfg.roll_cutoff_hz if k >= 6 else cfg.body_cutoff_hz
+        x, f = _clean(x, cfg, fps, "butter", cutoff=cut)
         body_filled |= f
         out_body.append(x)
     pos = np.column_stack(out_body[:3])
-    yaw_s, pitch_s, roll_s = out_body[3:]
+    xs = _unit(np.column_stack(out_body[3:6]))
+    zs = np.column_stack(out_body[6:9])
+    zs = _unit(zs - np.sum(zs * xs, 1, keepdims=True) * xs)
+    rs = np.stack([xs, np.cross(zs, xs), zs], axis=-1)
+    fin = np.isfinite(rs).all((1, 2))
+    yaw_s, pitch_s, roll_s = (np.where(fin, a, np.nan) for a in body_angles(
+        np.where(fin[:, None, None], rs, np.eye(3))))
+    yaw_s[fin] = np.unwrap(yaw_s[fin])
     body_missing = ~np.isfinite(pitch_s)
     quality["body"] = np.where(body_missing, "missing",
                                np.where(body_filled | ~body_ok, "filled", "measured"))

@@ -8,13 +8,20 @@ the true stroke.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pandas as pd
 from scipy.signal import argrelextrema
 
+from hullrec.angles import body_rotation
+
 from .tables import wrap_deg
 
-__all__ = ["ACCURACY_FLOORS", "accuracy", "front_stroke_per_beat"]
+__all__ = ["ACCURACY_FLOORS", "MAX_PITCH_FOR_YAW_DEG", "accuracy", "front_stroke_per_beat"]
+
+#: Yaw and roll are compared only where the true |pitch| is below this (gimbal lock at 90°).
+MAX_PITCH_FOR_YAW_DEG = 75.0
 
 #: The issue's floors (RMS): degrees, µm, and the largest share of frames with a wing NaN.
 ACCURACY_FLOORS = {
@@ -33,7 +40,7 @@ def _rms(x) -> float:
 def front_stroke_per_beat(stroke_deg: np.ndarray, beats: np.ndarray) -> np.ndarray:
     """Minimum of a stroke series within each beat ``[beats[k], beats[k+1])`` (NaN-aware)."""
     out = np.full(len(beats) - 1, np.nan)
-    for k, (a, b) in enumerate(zip(beats[:-1], beats[1:], strict=True)):
+    for k, (a, b) in enumerate(itertools.pairwise(beats)):
         seg = stroke_deg[a:b]
         if np.isfinite(seg).sum() >= 0.8 * len(seg):
             out[k] = np.nanmin(seg)
@@ -47,8 +54,11 @@ def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
     -------
     dict
         ``position_um`` (3D RMS distance), ``body_yaw_deg``, ``body_pitch_deg``,
-        ``body_roll_deg``, ``stroke_deg``, ``deviation_deg``, ``wing_pitch_deg`` (both wings
-        pooled), per-wing entries ``left_stroke_deg``..., ``phi_front_deg`` (per wingbeat),
+        ``body_roll_deg`` (yaw and roll over the ``yaw_roll_frames`` frames with true
+        |pitch| < 75°), ``body_rotation_deg`` (RMS angle of the rotation between measured
+        and true body frames, all frames), ``stroke_deg``, ``deviation_deg``,
+        ``wing_pitch_deg`` (both wings pooled), per-wing entries ``left_stroke_deg``...,
+        ``phi_front_deg`` (per wingbeat),
         ``wing_missing_fraction`` (frames with a wing angle NaN, the worse wing) and
         ``n_frames``.
     """
@@ -57,8 +67,18 @@ def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
     out: dict = {"n_frames": len(m)}
     d = m[["x_mm", "y_mm", "z_mm"]].to_numpy() - t[["x_mm", "y_mm", "z_mm"]].to_numpy()
     out["position_um"] = 1e3 * _rms(np.linalg.norm(d, axis=1))
-    for q in ("body_yaw_deg", "body_pitch_deg", "body_roll_deg"):
-        out[q] = _rms(wrap_deg(m[q] - t[q]))
+    out["body_pitch_deg"] = _rms(wrap_deg(m["body_pitch_deg"] - t["body_pitch_deg"]))
+    # yaw and roll are undefined at ±90° pitch and ill-conditioned near it
+    defined = (np.abs(t["body_pitch_deg"]) < MAX_PITCH_FOR_YAW_DEG).to_numpy()
+    for q in ("body_yaw_deg", "body_roll_deg"):
+        out[q] = _rms(wrap_deg(m[q] - t[q])[defined])
+    out["yaw_roll_frames"] = int(defined.sum())
+    r_m = body_rotation(*np.radians(m[["body_yaw_deg", "body_pitch_deg",
+                                       "body_roll_deg"]].to_numpy()).T)
+    r_t = body_rotation(*np.radians(t[["body_yaw_deg", "body_pitch_deg",
+                                       "body_roll_deg"]].to_numpy()).T)
+    cos = (np.trace(np.swapaxes(r_m, -1, -2) @ r_t, axis1=-2, axis2=-1) - 1) / 2
+    out["body_rotation_deg"] = _rms(np.degrees(np.arccos(np.clip(cos, -1, 1))))
     pooled: dict = {"stroke": [], "deviation": [], "pitch": []}
     missing = []
     for side in ("left", "right"):

@@ -284,8 +284,9 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
 @click.option("--pulse", "pulse_accel", type=float, default=None,
               help="Pulse magnitude (rad/s²); default: found to give the scenario's deflection.")
 @click.option("--image-size", type=_Size(), default="512x512", show_default=True)
-@click.option("--mm-per-px", type=click.FloatRange(min=0, min_open=True), default=0.04,
-              show_default=True, help="Image scale at the centre of the volume.")
+@click.option("--mm-per-px", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Image scale at the centre of the volume (default: the scenario's, 0.04; "
+                   "0.05 for large-pitch-down).")
 @click.option("--pre-ms", type=click.FloatRange(min=0), default=None,
               help="Movie time before the pulse (default: the scenario's, 5 ms).")
 @click.option("--read-noise", type=click.FloatRange(min=0), default=Optics.read_noise,
@@ -318,6 +319,35 @@ def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pu
     )
     path = generate_movie(out_dir, opts, overwrite=overwrite)
     click.echo(f"wrote {path}")
+
+
+@cli.command()
+@click.argument("paths", nargs=-1, required=True, type=click.Path())
+@click.option("-o", "--output", "out", required=True, type=click.Path(file_okay=False),
+              help="Output folder: one OUT/MOVIE/ per movie.")
+@click.option("--calibration", type=click.Path(dir_okay=False), default=None,
+              help="calibration.toml (default: the movie's, else its parent folder's).")
+@click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
+              help="TOML file of reconstruction settings ([reconstruction] table).")
+@click.option("--overwrite", is_flag=True, help="Redo movies whose outputs exist.")
+@click.option("--export-hull", is_flag=True,
+              help="Also save the voxel hull of every frame (OUT/MOVIE/hull/*.npz).")
+@user_errors
+def process(paths, out, calibration, config_path, overwrite, export_hull):
+    """Reconstruct 12-DOF kinematics from movie directories (or folders of them)."""
+    from .batch import process_all
+    from .config import read_config
+
+    cfg = read_config(config_path)
+    outcomes = process_all(paths, out, config=cfg, calibration=calibration,
+                           overwrite=overwrite, progress=True, export_hull=export_hull)
+    width = max(len(o.movie.name) for o in outcomes)
+    for o in outcomes:
+        click.echo(f"{o.movie.name:{width}s}  {o.status:7s}  {o.message}")
+    failed = [o for o in outcomes if o.status == "failed"]
+    click.echo(f"{len(outcomes) - len(failed)} of {len(outcomes)} movies ok; outputs in {out}")
+    if failed:
+        raise SystemExit(1)
 
 
 def main() -> None:

@@ -18,9 +18,9 @@ import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from calibration import Calibration, CalibrationError, read_calibration, read_hedrick_csv
-
 import numpy as np
+
+from calibration import Calibration, CalibrationError, read_calibration, read_hedrick_csv
 
 from .errors import InputError
 from .movies import IMAGE_SUFFIXES, VIDEO_SUFFIXES, CameraReader, open_camera

@@ -26,6 +26,7 @@ from tqdm import tqdm
 from calibration import write_calibration
 from calibration.io import atomic_write_text
 from calibration.synthetic import lab_rig
+from hullrec.angles import body_angles, body_rotation
 
 from ..movies import FrameWriter
 from ..tables import kinematics_table
@@ -67,8 +68,8 @@ class GenerateOptions:
     optics : Optics
         Image formation, noise and motion blur.
     image_size : (int, int)
-    mm_per_px : float
-        Image scale of the rig at the centre of the volume.
+    mm_per_px : float or None
+        Image scale of the rig at the centre of the volume (default: the scenario's).
     pre_ms : float or None
         Movie time before the pulse onset (default: the scenario's).
     legs, pin : bool
@@ -85,7 +86,7 @@ class GenerateOptions:
     pulse_accel: float | None = None
     optics: Optics = field(default_factory=Optics)
     image_size: tuple[int, int] = (512, 512)
-    mm_per_px: float = 0.04
+    mm_per_px: float | None = None
     pre_ms: float | None = None
     legs: bool = False
     pin: bool = True
@@ -117,7 +118,8 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     frames = options.frames or sc.frames
     fps = options.fps
     rng = np.random.default_rng(options.seed)
-    rig = lab_rig(seed=options.seed, size=options.image_size, mm_per_px=options.mm_per_px)
+    rig = lab_rig(seed=options.seed, size=options.image_size,
+                  mm_per_px=options.mm_per_px or sc.mm_per_px)
     phase = float(rng.uniform(0, 360))
     cfg = flight_config(sc, fps=fps, frames=frames, controller=options.controller,
                         pulse_ms=options.pulse_ms)
@@ -171,8 +173,12 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
             "pitch_torque_nNm": np.interp(t_frames, t_sim, result.torque[:, 1]) * 1e9,
             "com_x_mm": np.interp(t_frames, t_sim, result.x) * 1e3,
             "com_z_mm": np.interp(t_frames, t_sim, result.z) * 1e3,
+            # the simulator's planar pitch, continuous past ±90° (body_pitch_deg follows
+            # CONVENTIONS.md: asin(x_b·z), with yaw and roll turning by 180° beyond 90°)
+            "body_pitch_continuous_deg": np.degrees(states.body[:, 1]),
         }
-        table = kinematics_table(frame_idx, fps, onset, states.position, states.body,
+        body = np.column_stack(body_angles(body_rotation(*states.body.T)))
+        table = kinematics_table(frame_idx, fps, onset, states.position, body,
                                  states.left, states.right, extra)
         atomic_write_text(tmp / "truth.csv", table.to_csv(index=False, float_format="%.10g"))
         truth = {

@@ -46,6 +46,9 @@ class Scenario:
     pre_ms : float
         Movie time before the pulse onset.
     frames : int
+    mm_per_px : float
+        Image scale of the rig (the large perturbation needs a wider field: the fly falls
+        and drifts by more than 15 mm while it recovers).
         Default movie length.
     """
 
@@ -60,6 +63,7 @@ class Scenario:
     roll_freq_hz: float = 20.0
     pre_ms: float = 5.0
     frames: int = 400
+    mm_per_px: float = 0.04
 
 
 SCENARIOS = {
@@ -70,7 +74,7 @@ SCENARIOS = {
                  25.0),
         Scenario("pitch-down", "5 ms pulse pitching the fly down by ≈ 23° (Fig. 2e-h)", -23.0),
         Scenario("large-pitch-down", "≈ -150° deflection corrected with |Δφ_front| ≤ 30°",
-                 -150.0, limit_deg=30.0, frames=800),
+                 -150.0, limit_deg=30.0, frames=480, mm_per_px=0.05),
         Scenario("yaw-roll", "pitch-up ≈ 20° while yawed, turning and rolled (general case)",
                  20.0, yaw_deg=125.0, yaw_rate_deg_s=400.0, roll_deg=25.0, roll_amp_deg=10.0),
     )

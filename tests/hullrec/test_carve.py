@@ -1,0 +1,90 @@
+"""Coarse-to-fine carving equals the exhaustive carve, and measures known solids."""
+
+import numpy as np
+import pytest
+
+from calibration import project
+from hullrec.carve import carve, carve_naive, projection_matrices
+from hullrec.parts import silhouette_axis
+from hullrec.segment import Silhouettes
+
+
+def _masks(rig, inside, centre, radius):
+    """Exact silhouettes: pixels whose back-projected ray meets the solid (by sampling)."""
+    out = []
+    for cam in rig.cameras:
+        h, w = cam.height, cam.width
+        mask = np.zeros((h, w), np.uint8)
+        pts = inside(centre, radius)
+        uv = project(cam.dlt, pts)
+        col, row = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
+        ok = (col >= 0) & (col < w) & (row >= 0) & (row < h)
+        mask[row[ok], col[ok]] = 1
+        out.append(mask)
+    return out
+
+
+def _ball(centre, radius, step=0.01):
+    ax = np.arange(-radius, radius + step, step)
+    g = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3)
+    return centre + g[np.sum(g**2, 1) <= radius**2]
+
+
+def test_coarse_to_fine_matches_naive(rig):
+    centre = np.array([0.3, -0.2, 0.1])
+    masks = _masks(rig, _ball, centre, 0.6)
+    p = projection_matrices(rig.dlt)
+    hull = carve(p, masks, centre=centre, half_size_mm=1.2, voxel_mm=0.05, levels=4)
+    naive = carve_naive(p, masks, centre=hull.origin + (hull.shape[0] - 1) / 2 * 0.05,
+                        half_size_mm=hull.shape[0] * 0.05 / 2, voxel_mm=0.05)
+    a = {tuple(x) for x in np.round(hull.points / 0.05, 3)}
+    b = {tuple(x) for x in np.round(naive / 0.05, 3)}
+    assert a == b
+    assert np.linalg.norm(hull.points.mean(0) - centre) < 0.01
+    vol = len(hull) * 0.05**3
+    assert 4 / 3 * np.pi * 0.6**3 <= vol * 1.05  # a visual hull contains the solid
+
+
+def test_silhouette_axis_of_an_ellipsoid(rig, rng):
+    p = projection_matrices(rig.dlt)
+    for _ in range(5):
+        axis = rng.normal(size=3)
+        axis /= np.linalg.norm(axis)
+        # prolate ellipsoid samples along ``axis``
+        u = rng.normal(size=(40000, 3))
+        u /= np.linalg.norm(u, axis=1, keepdims=True)
+        r = rng.uniform(0, 1, 40000) ** (1 / 3)
+        b = np.cross(axis, [0.3, 0.5, 0.8])
+        b /= np.linalg.norm(b)
+        c = np.cross(axis, b)
+        pts = (u * r[:, None]) @ np.array([1.2 * axis, 0.4 * b, 0.4 * c])
+        masks = []
+        for cam in rig.cameras:
+            m = np.zeros((cam.height, cam.width), np.uint8)
+            uv = np.rint(project(cam.dlt, pts)).astype(int)
+            m[uv[:, 1], uv[:, 0]] = 1
+            masks.append(m)
+        sil = [Silhouettes(m, m, m) for m in masks]
+        est = silhouette_axis(p, sil)
+        angle = np.degrees(np.arccos(min(1.0, abs(est @ axis))))
+        assert angle < 1.0
+
+
+def test_empty_cube_gives_empty_hull(rig):
+    p = projection_matrices(rig.dlt)
+    masks = [np.zeros((c.height, c.width), np.uint8) for c in rig.cameras]
+    hull = carve(p, masks, centre=np.zeros(3), half_size_mm=1.0)
+    assert len(hull) == 0
+
+
+@pytest.mark.parametrize("levels", [1, 3, 5])
+def test_levels_do_not_change_the_result(rig, levels):
+    centre = np.zeros(3)
+    masks = _masks(rig, _ball, centre, 0.4)
+    p = projection_matrices(rig.dlt)
+    ref = carve(p, masks, centre=centre, half_size_mm=0.8, voxel_mm=0.05, levels=1)
+    hull = carve(p, masks, centre=centre, half_size_mm=0.8, voxel_mm=0.05, levels=levels)
+    # the cube is rounded up to whole top voxels: compare the occupied points
+    a = {tuple(x) for x in np.round(ref.points, 6)}
+    b = {tuple(x) for x in np.round(hull.points, 6)}
+    assert len(a ^ b) <= 0.02 * len(a)

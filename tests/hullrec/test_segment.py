@@ -1,0 +1,78 @@
+"""Background, contrast levels and silhouettes on synthetic backlit images with exact masks."""
+
+import cv2
+import numpy as np
+import pytest
+
+from hullrec.segment import BackgroundError, estimate_background, fit_segmenter, segment
+
+
+def _scene(rng, n=40, h=120, w=160, still=False):
+    """A vignetted background; a dark body that moves (or not) and a translucent wing."""
+    yy, xx = np.mgrid[0:h, 0:w]
+    bg = 200 * (1 - 0.25 * (((xx - w / 2) / w) ** 2 + ((yy - h / 2) / h) ** 2)) + 0.05 * xx
+    frames, bodies, wings = [], [], []
+    for k in range(n):
+        cx = 60 if still else 40 + k
+        body = ((xx - cx) / 14) ** 2 + ((yy - 60) / 7) ** 2 <= 1
+        ang = 2 * np.pi * k / 9
+        wx, wy = cx + 20 * np.cos(ang), 60 + 20 * np.sin(ang)
+        wing = (((xx - wx) / 12) ** 2 + ((yy - wy) / 4) ** 2 <= 1) & ~body
+        img = bg * np.where(body, 0.12, np.where(wing, 0.55, 1.0))
+        img = img + rng.normal(0, 1.5, img.shape)
+        frames.append(np.clip(img, 0, 255).astype(np.uint8))
+        bodies.append(body)
+        wings.append(wing)
+    return np.array(frames), bg, np.array(bodies), np.array(wings)
+
+
+def test_background_is_the_bright_side_of_each_pixel(rng):
+    frames, bg, _, _ = _scene(rng)
+    est = estimate_background(frames)
+    assert np.median(np.abs(est - bg)) < 2.5
+
+
+def test_background_under_a_fly_that_never_leaves(rng):
+    frames, bg, bodies, _ = _scene(rng, still=True)
+    est = estimate_background(frames)
+    covered = bodies.all(0)
+    assert covered.sum() > 100
+    # the closing restores the smooth illumination under the body to within a few percent
+    assert np.max(np.abs(est[covered] - bg[covered]) / bg[covered]) < 0.05
+
+
+def test_levels_and_silhouettes(rng):
+    frames, _bg, bodies, wings = _scene(rng)
+    seg = fit_segmenter(frames, estimate_background(frames), open_px=3)
+    assert seg.wing_contrast == pytest.approx(0.45, abs=0.05)
+    assert seg.body_contrast == pytest.approx(0.88, abs=0.04)
+    assert seg.full_contrast < seg.wing_contrast < seg.dark_contrast < seg.body_contrast
+    s = segment(frames[7], seg)
+    fly = bodies[7] | wings[7]
+    assert np.mean(s.full.astype(bool) != fly) < 0.003       # edge pixels at most
+    assert np.mean(s.dark.astype(bool) != bodies[7]) < 0.003  # no wing in the dark mask
+    assert s.body.sum() <= s.dark.sum() <= s.full.sum()
+
+
+def test_gain_follows_flicker(rng):
+    frames, _bg, bodies, wings = _scene(rng)
+    seg = fit_segmenter(frames, estimate_background(frames), open_px=3)
+    dim = (frames[5].astype(float) * 0.85).astype(np.uint8)  # lights 15 % darker
+    s = segment(dim, seg)
+    assert np.mean(s.full.astype(bool) != (bodies[5] | wings[5])) < 0.003
+
+
+def test_pin_is_opened_out_of_the_body(rng):
+    frames, _bg, _bodies, _ = _scene(rng, n=12)
+    img = frames[3].copy()
+    cv2.line(img, (50, 60), (50, 20), 20, 2)  # a thin dark pin sticking out of the body
+    seg = fit_segmenter(frames, estimate_background(frames), open_px=7)
+    s = segment(img, seg)
+    assert s.dark[25:45, 49:52].all()
+    assert not s.body[25:45, :].any()
+
+
+def test_no_fly_is_a_clear_error(rng):
+    flat = np.full((10, 50, 60), 180, np.uint8) + rng.integers(0, 3, (10, 50, 60)).astype(np.uint8)
+    with pytest.raises(BackgroundError, match="cam9: no fly in view"):
+        fit_segmenter(flat, estimate_background(flat), open_px=3, name="cam9")

@@ -1,0 +1,110 @@
+"""Tracking helpers: hinge from span lines, Hampel, gap filling, continuity choice, track()."""
+
+import numpy as np
+import pytest
+
+from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
+from hullrec.config import ReconstructionConfig
+from hullrec.parts import FrameParts, WingPart
+from hullrec.track import _fill, choose_by_continuity, fit_hinge, hampel, track
+
+
+def test_fit_hinge_recovers_the_common_point(rng):
+    h = np.array([0.55, 0.25, 0.5])
+    d = rng.normal(size=(50, 3))
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    tips = h + 2.4 * d
+    tips[:3] += 1.0  # a few bad lines are trimmed
+    np.testing.assert_allclose(fit_hinge(tips, d), h, atol=1e-9)
+
+
+def test_hampel_flags_spikes_only(rng):
+    x = np.sin(np.linspace(0, 6, 200)) + rng.normal(0, 0.002, 200)
+    x[[40, 120]] += 1.0
+    x[80] = np.nan
+    out = hampel(x, 3, 4.0)
+    assert set(np.flatnonzero(out)) == {40, 120}
+
+
+def test_fill_keeps_the_turning_point():
+    t = np.arange(64)
+    x = np.cos(2 * np.pi * t / 32)  # a stroke reversal at t = 32
+    y = x.copy()
+    y[30:35] = np.nan
+    filled, mask = _fill(y, max_gap=8)
+    assert mask[30:35].all() and mask.sum() == 5
+    np.testing.assert_allclose(filled[30:35], x[30:35], atol=1e-2)
+    assert filled[32] > 0.99  # a monotone interpolant would stop at 0.92
+    y[10:25] = np.nan  # longer than max_gap: left NaN
+    filled, mask = _fill(y, max_gap=8)
+    assert np.isnan(filled[10:25]).all()
+
+
+def test_continuity_picks_the_smooth_series():
+    truth = np.linspace(0.5, 2.5, 40)
+    mirror = np.pi - truth
+    cand = np.column_stack([truth, mirror])
+    cand[[5, 17, 30]] = cand[[5, 17, 30], ::-1]  # best-scored candidate is wrong there
+    scores = np.full((40, 2), 0.8)
+    scores[:, 1] = 0.799
+    pick = choose_by_continuity(cand, scores)
+    chosen = cand[np.arange(40), pick]
+    np.testing.assert_allclose(chosen, truth)
+
+
+def _parts(n, rng):
+    """Synthetic per-frame parts of a fly flapping symmetric wings at a known attitude."""
+    t = np.arange(n) / 8000
+    yaw, pitch, roll = 0.3, np.radians(45 + 10 * np.sin(2 * np.pi * 40 * t)), 0.1
+    phi = np.radians(95 + 75 * np.sin(2 * np.pi * 250 * t))
+    eta = np.radians(90 + 50 * np.cos(2 * np.pi * 250 * t))
+    hinge = {"left": np.array([0.55, 0.25, 0.5]), "right": np.array([0.55, -0.25, 0.5])}
+    out = []
+    for k in range(n):
+        r = body_rotation(yaw, pitch[k], roll)
+        rsp = stroke_plane_rotation(r, np.pi / 4)
+        c0 = np.array([1.0, 2.0, 3.0])
+        wings = {}
+        for side in ("left", "right"):
+            s, c = wing_vectors(phi[k], 0.0, eta[k], rsp, side)
+            h = c0 + r @ hinge[side]
+            wings[side] = WingPart(1000, h + 2.4 * s, s, h + 0.3 * s, c, score=0.9)
+        axis = r[:, 0] * (1 if k % 2 else -1)  # unsigned: flips every other frame
+        out.append(FrameParts(c0, axis, r[:, 1], r[:, 2], True, 5000, 100, wings["left"],
+                              wings["right"]))
+    return out, (yaw, pitch, roll, phi, eta), hinge
+
+
+def test_track_recovers_the_angles(rng):
+    parts, (yaw, pitch, roll, phi, eta), hinge = _parts(160, rng)
+    k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
+    np.testing.assert_allclose(k.yaw, yaw, atol=1e-3)
+    np.testing.assert_allclose(k.pitch, pitch, atol=2e-3)  # zero-phase low-pass at 400 Hz
+    np.testing.assert_allclose(k.roll, roll, atol=1e-3)
+    for side in ("left", "right"):
+        p, th, e = (a[5:-5] for a in k.wings[side])  # smoothing ends are less exact
+        assert np.max(np.abs(p - phi[5:-5])) < np.radians(0.5)
+        assert np.max(np.abs(th)) < np.radians(0.5)
+        assert np.max(np.abs(e - eta[5:-5])) < np.radians(0.5)
+        assert (k.quality[side] == "measured").all()
+    # without hinges it finds them from the span lines
+    k2 = track(parts, 8000.0, ReconstructionConfig())
+    np.testing.assert_allclose(k2.hinges["left"], hinge["left"], atol=1e-6)
+
+
+def test_track_gaps_and_missing_frames(rng):
+    parts, _, hinge = _parts(160, rng)
+    for i in (50, 51, 52):
+        parts[i] = FrameParts.missing()
+    for i in range(100, 130):
+        parts[i] = FrameParts.missing()
+    k = track(parts, 8000.0, ReconstructionConfig(max_gap_frames=8), hinges=hinge)
+    assert (k.quality["body"][50:53] == "filled").all()
+    assert (k.quality["body"][100:130] == "missing").all()
+    assert np.isnan(k.pitch[100:130]).all() and np.isfinite(k.pitch[50:53]).all()
+    assert k.filled["body"] == 3
+
+
+def test_config_rejects_bad_values():
+    with pytest.raises(ValueError, match="voxel_mm"):
+        ReconstructionConfig(voxel_mm=-1)

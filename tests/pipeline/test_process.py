@@ -1,0 +1,108 @@
+"""End to end: generated movies → ``hullrec process`` → kinematics against the exact truth."""
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from hullrec.segment import estimate_background
+from pipeline.accuracy import ACCURACY_FLOORS, accuracy
+from pipeline.cli import cli
+from pipeline.movies import FrameWriter, VideoReader
+from pipeline.process import process_movie
+from pipeline.sim.generate import GenerateOptions, generate_movie
+from pipeline.tables import KINEMATICS_COLUMNS
+
+
+@pytest.fixture(scope="module")
+def small_movie(tmp_path_factory):
+    """A short pitch-up movie (onset at 5 ms), 256 x 256 px at 40 µm, default noise and blur."""
+    out = tmp_path_factory.mktemp("e2e") / "pitch-up"
+    generate_movie(out, GenerateOptions(scenario="pitch-up", frames=160, seed=5,
+                                        image_size=(256, 256)), progress=False)
+    return out
+
+
+@pytest.fixture(scope="module")
+def processed(small_movie, tmp_path_factory):
+    out = tmp_path_factory.mktemp("e2e-out")
+    res = process_movie(small_movie, out)
+    return res, pd.read_csv(res.out_dir / "kinematics.csv")
+
+
+def test_outputs_follow_conventions(processed, small_movie):
+    res, table = processed
+    assert tuple(table.columns[:14]) == KINEMATICS_COLUMNS
+    assert len(table) == 160
+    np.testing.assert_allclose(table.t_ms, 1000 * (table.frame - 40) / 8000)
+    for side in ("left", "right"):
+        eta = table[f"{side}_pitch_deg"].dropna()
+        assert ((eta > 0) & (eta < 180)).all()  # leading edge dorsal
+    info = json.loads((res.out_dir / "reconstruction.json").read_text())
+    assert info["frames"] == 160 and set(info["hinges_body_mm"]) == {"left", "right"}
+
+
+def test_accuracy_within_the_floors(processed, small_movie):
+    _, table = processed
+    acc = accuracy(table, pd.read_csv(small_movie / "truth.csv"))
+    for key, floor in ACCURACY_FLOORS.items():
+        assert acc[key] <= floor, (key, acc[key])
+
+
+def test_fly_out_of_view_gives_nan_rows(small_movie, tmp_path):
+    movie = tmp_path / "gone"
+    movie.mkdir()
+    for f in ("calibration.toml", "movie.toml", "xz.avi", "yz.avi"):
+        (movie / f).write_bytes((small_movie / f).read_bytes())
+    with VideoReader(small_movie / "xy.avi") as r:
+        frames = [r.read(i) for i in range(len(r))]
+    # the fly is gone from this camera: background only
+    empty = np.clip(estimate_background(np.stack(frames[::4])), 0, 255).astype(np.uint8)
+    with FrameWriter(movie / "xy.avi") as w:
+        for i, f in enumerate(frames):
+            w.write(empty if 60 <= i < 80 else f)
+    res = process_movie(movie, tmp_path / "out")
+    table = pd.read_csv(res.out_dir / "kinematics.csv")
+    assert table.loc[60:79, "x_mm"].isna().all()
+    assert (table.loc[60:79, "status"] == "no-fly").all()
+    assert table.loc[100:, "body_pitch_deg"].notna().all()
+
+
+def test_cli_process_and_bad_input(small_movie, tmp_path):
+    runner = CliRunner()
+    bad = tmp_path / "bad"
+    bad.mkdir()
+    for f in ("calibration.toml", "movie.toml", "xy.avi", "xz.avi"):
+        (bad / f).write_bytes((small_movie / f).read_bytes())
+    r = runner.invoke(cli, ["process", str(bad), "-o", str(tmp_path / "out")])
+    assert r.exit_code == 1
+    assert "no movie file for camera 'yz'" in r.output
+    assert "Traceback" not in r.output
+
+    blank = tmp_path / "blank"
+    blank.mkdir()
+    for f in ("calibration.toml", "movie.toml"):
+        (blank / f).write_bytes((small_movie / f).read_bytes())
+    rng = np.random.default_rng(3)
+    for cam in ("xy", "xz", "yz"):
+        with FrameWriter(blank / f"{cam}.avi") as w:
+            for _ in range(50):
+                w.write((200 + rng.integers(0, 3, (256, 256))).astype(np.uint8))
+    r = runner.invoke(cli, ["process", str(blank), "-o", str(tmp_path / "out")])
+    assert r.exit_code == 1 and "no fly in view" in r.output
+    assert not (tmp_path / "out" / "blank").exists()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("scenario", ["hover", "pitch-up", "pitch-down", "large-pitch-down",
+                                      "yaw-roll"])
+def test_scenarios_full_size(scenario, tmp_path):
+    movie = tmp_path / scenario
+    generate_movie(movie, GenerateOptions(scenario=scenario, seed=11), progress=False)
+    res = process_movie(movie, tmp_path / "out")
+    acc = accuracy(pd.read_csv(res.out_dir / "kinematics.csv"),
+                   pd.read_csv(movie / "truth.csv"))
+    failed = {k: round(acc[k], 2) for k, f in ACCURACY_FLOORS.items() if not acc[k] <= f}
+    assert not failed

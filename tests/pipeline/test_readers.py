@@ -1,0 +1,153 @@
+"""Camera readers and movie directories: what the generator writes is read back exactly; a
+real Phantom .cine is read top-down at its real bit depth; bad movies give one-line errors."""
+
+import shutil
+
+import cv2
+import numpy as np
+import pytest
+
+from calibration import write_calibration
+from calibration.synthetic import lab_rig
+from pipeline.errors import InputError
+from pipeline.moviedir import find_camera_files, open_movie, read_movie_toml
+from pipeline.movies import CineReader, FolderReader, FrameWriter, VideoReader, open_camera
+
+
+def _frames(rng, n=12, shape=(48, 64), dtype=np.uint8):
+    hi = 255 if dtype == np.uint8 else 4095
+    return [rng.integers(0, hi, shape).astype(dtype) for _ in range(n)]
+
+
+def test_video_round_trip_and_sampling(tmp_path, rng):
+    frames = _frames(rng)
+    with FrameWriter(tmp_path / "xy.avi") as w:
+        for f in frames:
+            w.write(f)
+    with VideoReader(tmp_path / "xy.avi") as r:
+        assert len(r) == 12 and r.shape == (48, 64) and r.dtype == np.uint8
+        for i in (0, 5, 3, 11):
+            np.testing.assert_array_equal(r.read(i), frames[i])
+        got = r.sample([2, 7, 9])
+        for i, g in zip([2, 7, 9], got, strict=True):
+            np.testing.assert_array_equal(g, frames[i])
+        assert not r.random_access
+
+
+def test_folder_reader_keeps_16_bit(tmp_path, rng):
+    frames = _frames(rng, n=5, dtype=np.uint16)
+    with FrameWriter(tmp_path / "xz") as w:
+        for f in frames:
+            w.write(f)
+    r = open_camera(tmp_path / "xz")
+    assert isinstance(r, FolderReader) and r.dtype == np.uint16 and len(r) == 5
+    np.testing.assert_array_equal(r.read(4), frames[4])
+
+
+def test_real_cine_orientation_and_bit_depth(shared_data):
+    path = shared_data / "cine" / "cine_781.cine"
+    with CineReader(path) as r:
+        assert len(r) == 15 and r.shape == (256, 256) and r.dtype == np.uint16
+        assert r.bit_depth == 12 and r.fps == 90000
+        f = r.read(0).astype(float)
+        assert f.max() <= 4095
+        # Phantom stores rows bottom-up; rows come back top-down: the dark rod of this movie
+        # enters from the bottom edge of the picture, the top rows are bright background
+        assert f[:5].mean() == pytest.approx(2900.6, abs=1)
+        assert f[-5:].mean() == pytest.approx(2732.1, abs=1)
+        raw = np.fromfile(path, dtype=np.uint8)
+        # the same pixels, read raw from the file: the last stored row is the top one
+        offsets = r._cine.image_locations
+        start = int(offsets[0])
+        annotation = int(np.frombuffer(raw[start:start + 4].tobytes(), np.uint32)[0])
+        pix = np.frombuffer(raw[start + annotation:start + annotation + 256 * 256 * 2]
+                            .tobytes(), np.uint16).reshape(256, 256)
+        np.testing.assert_array_equal(r.read(0), pix[::-1])
+
+
+def _movie(tmp_path, rng, n=(10, 10, 10), names=("xy", "xz", "yz")):
+    d = tmp_path / "m1"
+    d.mkdir()
+    write_calibration(d / "calibration.toml", lab_rig(seed=1, size=(64, 48)))
+    for name, k in zip(names, n, strict=True):
+        with FrameWriter(d / f"{name}.avi") as w:
+            for f in _frames(rng, n=k):
+                w.write(f)
+    (d / "movie.toml").write_text("fps = 6000\nonset_frame = 3\n")
+    return d
+
+
+def test_open_movie(tmp_path, rng):
+    d = _movie(tmp_path, rng)
+    with open_movie(d) as m:
+        assert m.fps == 6000 and m.n_frames == 10 and m.info.onset_frame == 3
+        assert list(m.readers) == ["xy", "xz", "yz"]
+        assert len(m.read(4)) == 3
+        idx, frames = m.sample(4)
+        assert len(idx) == len(frames) == 4
+
+
+def test_camera_files_by_name(tmp_path):
+    for n in ("xy_001.cine", "xz.avi", "yz", "notes.txt"):
+        p = tmp_path / n
+        if "." in n:
+            p.write_bytes(b"")
+        else:
+            p.mkdir()
+            (p / "000001.png").write_bytes(b"")
+    found = find_camera_files(tmp_path, ["xy", "xz", "yz"])
+    assert {k: v.name for k, v in found.items()} == {"xy": "xy_001.cine", "xz": "xz.avi",
+                                                     "yz": "yz"}
+
+
+@pytest.mark.parametrize("case, message", [
+    ("missing", "no movie file for camera 'yz'"),
+    ("counts", "different frame counts"),
+    ("truncated", "OpenCV cannot open|no readable frame"),
+    ("names", "no movie file for camera"),
+    ("toml", "fps must be positive"),
+    ("nocalib", "no calibration.toml"),
+])
+def test_bad_movies(tmp_path, rng, case, message):
+    d = _movie(tmp_path, rng, n=(10, 9, 10) if case == "counts" else (10, 10, 10))
+    if case == "missing":
+        (d / "yz.avi").unlink()
+    elif case == "truncated":
+        (d / "xz.avi").write_bytes((d / "xz.avi").read_bytes()[:300])
+    elif case == "names":
+        for n in ("xy", "xz", "yz"):
+            shutil.move(d / f"{n}.avi", d / f"cam_{n}.avi")
+    elif case == "toml":
+        (d / "movie.toml").write_text("fps = -5\n")
+    elif case == "nocalib":
+        (d / "calibration.toml").unlink()
+    with pytest.raises(InputError, match=message) as err:
+        open_movie(d)
+    assert "\n" not in str(err.value)
+
+
+def test_movie_toml_defaults(tmp_path):
+    info = read_movie_toml(tmp_path / "absent.toml")
+    assert info.fps is None and info.onset_frame == 0 and info.pulse_ms == 5.8
+
+
+def test_sample_near_the_start_of_videos(tmp_path, rng):
+    d = _movie(tmp_path, rng)
+    with open_movie(d) as m:
+        idx, _ = m.sample(4, video_span=6)
+        assert idx.max() <= 5
+
+
+def test_truncated_frames_are_an_error(tmp_path, rng):
+    frames = _frames(rng, n=3)
+    folder = tmp_path / "cam"
+    with FrameWriter(folder) as w:
+        for f in frames:
+            w.write(f)
+    (folder / "000001.png").write_bytes(b"not a png")
+    r = FolderReader(folder)
+    with pytest.raises(InputError, match=r"000001\.png: unreadable image"):
+        r.read(1)
+    cv2.imwrite(str(folder / "000001.png"), np.zeros((10, 10), np.uint8))
+    with pytest.raises(InputError, match="differs from the first frame"):
+        r.read(1)
