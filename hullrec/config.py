@@ -40,11 +40,17 @@ class ReconstructionConfig:
         silhouettes (Drosophila: 0.7 / 2.5 mm).
     leading_edge_fraction : float
         Share of the chord ahead of the span axis in that model.
+    tip_extension : float
+        The model wing reaches this factor times the hinge-to-hull-tip distance: the hull's tip
+        (the mean of its farthest voxels) falls about 8 % short of the wing's end.
     hinge_frames : int
         Sampled frames used to locate the wing hinges.
     continuity_weight : float
         When two wing rotations fit the silhouettes, the series is chosen for smoothness:
         radians of jump worth one unit of fit score.
+    leading_edge_weight : float
+        Cost (radians of jump) of a wing rotation whose leading edge trails the stroke in
+        mid-stroke (0 turns this prior off, e.g. for backward-flapping insects).
     hampel_window, hampel_sigmas : int, float
         Outlier rejection (frames each side, threshold in robust SDs).
     max_gap_frames : int
@@ -68,9 +74,11 @@ class ReconstructionConfig:
     min_wing_fraction: float = 0.4
     min_span_fraction: float = 0.85
     chord_ratio: float = 0.28
+    tip_extension: float = 1.08
     leading_edge_fraction: float = 0.4
     hinge_frames: int = 16
     continuity_weight: float = 20.0
+    leading_edge_weight: float = 1.0
     hampel_window: int = 7
     hampel_sigmas: float = 4.0
     max_gap_frames: int = 8

@@ -200,6 +200,8 @@ class FrameReconstructor:
                 out[key] = w
                 continue
             hinge, tip = ends[key]
+            # the hull's tip (its farthest voxels, averaged) falls short of the wing's end
+            tip = hinge + self.config.tip_extension * (tip - hinge)
             found = fit_chords(self.projections, full, dark, hinge, tip,
                                chord_ratio=self.config.chord_ratio,
                                leading_edge_fraction=self.config.leading_edge_fraction,

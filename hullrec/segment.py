@@ -238,7 +238,7 @@ def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
     full = (win < g * seg._full[r0:r1, c0:c1]).astype(np.uint8)
     dark = (win < g * seg._dark[r0:r1, c0:c1]).astype(np.uint8)
     full = _fill_holes(_clean(full))
-    dark = _fill_holes(_clean(dark)) & full
+    dark = _fill_holes(dark) & full  # specks were cleaned from ``full``
     body = cv2.morphologyEx(dark, cv2.MORPH_OPEN, _disk(seg.open_px)) if seg.open_px > 1 \
         else dark
     out = []

@@ -36,7 +36,14 @@ from .angles import body_angles, stroke_plane_rotation, wing_angles
 from .config import ReconstructionConfig
 from .parts import FrameParts
 
-__all__ = ["Kinematics", "choose_by_continuity", "fit_hinge", "hampel", "track"]
+__all__ = [
+    "Kinematics",
+    "choose_by_continuity",
+    "fit_hinge",
+    "hampel",
+    "leading_edge_prior",
+    "track",
+]
 
 
 @dataclass(frozen=True, eq=False)
@@ -289,7 +296,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
             etas.append(np.where(fin, np.where(eta < 0, eta + np.pi, eta), np.nan))
         cand = np.column_stack(etas)
         score = np.column_stack([w["score"], w["alt_score"]])
-        pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight)
+        prior = leading_edge_prior(cand, np.where(ok, phi, np.nan), cfg.leading_edge_weight)
+        pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight, prior=prior)
         eta = np.take_along_axis(cand, pick[:, None], 1)[:, 0]
         wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
         wing[side]["ok"] = ok
@@ -343,8 +351,33 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
                       filled=filled_count)
 
 
+def leading_edge_prior(eta: np.ndarray, phi: np.ndarray, weight: float) -> np.ndarray:
+    """Cost (radians) of wing-pitch candidates whose leading edge trails the stroke.
+
+    In flapping flight the leading edge leads: η > 90° while φ grows (back stroke), η < 90°
+    while it falls (forward stroke). A candidate on the wrong side costs ``weight`` in
+    mid-stroke, fading to nothing at the reversals, where either side is normal.
+
+    Parameters
+    ----------
+    eta : numpy.ndarray, shape (n, k)
+        Candidates (radians).
+    phi : numpy.ndarray, shape (n,)
+        Stroke angle (radians), NaN where unknown.
+    """
+    fin = np.isfinite(phi)
+    rate = np.zeros_like(phi)
+    if fin.sum() >= 3:
+        idx = np.flatnonzero(fin)
+        rate[idx] = np.gradient(np.unwrap(phi[idx]), idx)
+    ref = np.nanpercentile(np.abs(rate[fin]), 90) if fin.any() else 0.0
+    strength = np.clip(np.abs(rate) / ref, 0, 1) if ref > 0 else np.zeros_like(rate)
+    wrong = np.sign(eta - np.pi / 2) * np.sign(rate)[:, None] < 0
+    return weight * wrong * strength[:, None]
+
+
 def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
-                         weight: float = 20.0) -> np.ndarray:
+                         weight: float = 20.0, prior: np.ndarray | None = None) -> np.ndarray:
     """Pick one candidate per frame so that the series is smooth and fits well (Viterbi).
 
     Parameters
@@ -355,6 +388,8 @@ def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
         Their fit scores (higher is better; NaN = not scored).
     weight : float
         Radians of jump worth one unit of score.
+    prior : numpy.ndarray, shape (n, k), optional
+        Further cost of each candidate (radians).
 
     Returns
     -------
@@ -367,6 +402,8 @@ def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
     sc = np.where(np.isfinite(scores), scores, 0.0)
     best = np.max(np.where(have, sc, -np.inf), axis=1, keepdims=True)
     node = np.where(have, weight * (best - sc), np.inf)
+    if prior is not None:
+        node = node + np.where(have, prior, 0.0)
     for start, stop in _runs(have.any(1), 0):
         cost = node[start].copy()
         back = np.zeros((stop - start, k), int)

@@ -59,9 +59,10 @@ def fit_chord(projections, full, dark, root, tip, **kw) -> tuple[np.ndarray, flo
 
 def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
                root: np.ndarray, tip: np.ndarray, *, chord_ratio: float = 0.28,
-               leading_edge_fraction: float = 0.4, coarse_deg: float = 6.0,
-               fine_deg: float = 1.0, other=None, n: int = 2,
-               min_separation_deg: float = 20.0) -> list[tuple[np.ndarray, float]]:
+               leading_edge_fraction: float = 0.4, coarse_deg: float = 10.0,
+               fine_deg: float = 2.0, other=None, n: int = 2,
+               min_separation_deg: float = 20.0,
+               max_pixels: int = 400) -> list[tuple[np.ndarray, float]]:
     """Chord directions of a wing that fit the silhouettes: the best, and runners-up.
 
     Some views leave two rotations about the span nearly equally good (mirror images of each
@@ -83,6 +84,8 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
         Silhouette pixels nearer (by more than half a chord) to the other wing's span, in the
         image, are not this wing's.
 
+    max_pixels : int
+        Wing pixels per camera used for the recall (an even subsample beyond this).
     n : int
         Candidates returned at most (distinct local maxima, ``min_separation_deg`` apart).
 
@@ -122,6 +125,8 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
             pts = pts[mine <= theirs + b * np.linalg.norm(j, 2)]
         pts = pts - m
         pts = pts[np.sum(pts**2, 1) <= reach**2]
+        if len(pts) > max_pixels:  # recall is a share: an even subsample measures it as well
+            pts = pts[:: int(np.ceil(len(pts) / max_pixels))]
         views.append((f, m, j, pts))
     if not views:
         return []

@@ -73,11 +73,25 @@ def test_wings_pin_and_hinges(model):
     assert area == pytest.approx(m.wing_area_mm2, rel=0.01)
     assert m.wing_area_mm2 == pytest.approx(1.374, abs=0.001)
     assert np.ptp(v[:, 0]) == pytest.approx(m.wing_span_mm)
-    # hinges sit at the dorsal thorax surface (within 15 % of the way in from the hinge)
+    # hinges sit at the dorsal thorax surface: REFERENCE's hinge offset puts them about
+    # 0.1 mm above the thorax ellipsoid (lowered to align the body's long axis with x_b)
     for side in ("left", "right"):
         h = model.hinge_body(side)
-        assert model.inside_body((0.85 * h)[None])[0]
+        assert model.inside_body((0.8 * h)[None])[0]
     # the pin stands on the notum, in the sagittal plane, pointing dorsally
     tip = model.pin_tip_body
     assert abs(tip[1]) < 1e-12 and tip[2] > 1.5
     assert model.inside_body((model._pin_base - [0, 0, 0.05])[None])[0]
+
+
+def test_body_long_axis_is_x_b():
+    """x_b is the long principal axis of the body volume (what a reconstruction measures)."""
+    step = 0.01
+    g = np.stack(np.meshgrid(*[np.arange(-1.5, 1.5, step)] * 3, indexing="ij"), -1)
+    g = g.reshape(-1, 3)
+    model = FlyModel()
+    p = g[model.inside_body(g)]
+    assert np.linalg.norm(p.mean(0)) < 1e-3  # the state position is the body centroid
+    q = p - p.mean(0)
+    _, v = np.linalg.eigh(q.T @ q)
+    assert np.degrees(np.arccos(abs(v[0, 2]))) < 0.05
