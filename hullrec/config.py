@@ -45,6 +45,8 @@ class ReconstructionConfig:
         (the mean of its farthest voxels) falls about 8 % short of the wing's end.
     hinge_frames : int
         Sampled frames used to locate the wing hinges.
+    hinge_sweep_deg : float
+        Step of the rotation sweep while scoring candidate hinges.
     continuity_weight : float
         When two wing rotations fit the silhouettes, the series is chosen for smoothness:
         radians of jump worth one unit of fit score.
@@ -76,7 +78,8 @@ class ReconstructionConfig:
     chord_ratio: float = 0.28
     tip_extension: float = 1.08
     leading_edge_fraction: float = 0.4
-    hinge_frames: int = 16
+    hinge_frames: int = 32
+    hinge_sweep_deg: float = 10.0
     continuity_weight: float = 20.0
     leading_edge_weight: float = 1.0
     hampel_window: int = 7

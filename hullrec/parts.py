@@ -98,20 +98,32 @@ def _unit(v):
 
 
 def _near(query: np.ndarray, ref: np.ndarray, shape, radius: int) -> np.ndarray:
-    """Whether each query voxel index lies within ``radius`` voxels of a reference voxel."""
+    """Whether each query voxel index lies within ``radius`` voxels of a reference voxel.
+
+    A boolean grid over the reference voxels' bounding box (plus ``radius``) is marked and
+    looked up at every offset of the ball; queries outside the box are never near.
+    """
     if not len(ref) or not len(query):
         return np.zeros(len(query), bool)
-    shape = np.asarray(shape, np.int64) + 2 * radius
-    flat = np.zeros(int(np.prod(shape)), bool)
-    strides = np.array([shape[1] * shape[2], shape[2], 1], np.int64)
-    flat[(ref.astype(np.int64) + radius) @ strides] = True
+    lo = ref.min(0).astype(np.int64) - radius
+    ext = ref.max(0).astype(np.int64) - lo + radius + 1
+    size = ext + 2 * radius  # room for the offsets
+    strides = np.array([size[1] * size[2], size[2], 1], np.int64)
+    flat = np.zeros(int(np.prod(size)), bool)
+    flat[(ref.astype(np.int64) - lo + radius) @ strides] = True
+    q = query.astype(np.int64) - lo
+    inside = np.all((q >= 0) & (q < ext), axis=1)
+    hit = np.zeros(len(query), bool)
+    if not inside.any():
+        return hit
+    qi = (q[inside] + radius) @ strides
     r = np.arange(-radius, radius + 1)
     off = np.stack(np.meshgrid(r, r, r, indexing="ij"), -1).reshape(-1, 3)
     off = off[np.sum(off**2, 1) <= radius**2 + 1e-9]
-    q = (query.astype(np.int64) + radius) @ strides
-    hit = np.zeros(len(query), bool)
+    found = np.zeros(len(qi), bool)
     for o in off @ strides:
-        hit |= flat[q + o]
+        found |= flat[qi + o]
+    hit[inside] = found
     return hit
 
 

@@ -296,7 +296,7 @@ def fit_hinges(recon: FrameReconstructor, samples: list) -> dict:
                                   [s.dark for s in sil], c + rot @ h, w.tip,
                                   chord_ratio=cfg.chord_ratio,
                                   leading_edge_fraction=cfg.leading_edge_fraction,
-                                  coarse_deg=15.0, fine_deg=3.0)
+                                  coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)
                 total += sc
             return total / len(items)
 
