@@ -9,15 +9,18 @@ Knows cameras through :mod:`calibration`, nothing of movie files (see :mod:`pipe
 - :mod:`hullrec.wingfit`: a wing's rotation about its span fitted to the silhouettes;
 - :mod:`hullrec.reconstruct`: one frame set to its parts; per-movie fitting (hinges);
 - :mod:`hullrec.track`: parts over time to 12-DOF kinematics.
+
+(The functions :func:`hullrec.carve.carve` and :func:`hullrec.segment.segment` are used from
+their modules, whose names they share.)
 """
 
 from .angles import body_angles, body_rotation, wing_angles, wing_vectors
-from .carve import Hull, carve
+from .carve import Hull
 from .config import ReconstructionConfig
 from .morphology import Morphology
 from .parts import FrameParts, WingPart, measure_parts
 from .reconstruct import FrameReconstructor, FrameResult, fit_reconstructor
-from .segment import Segmenter, Silhouettes, estimate_background, fit_segmenter, segment
+from .segment import Segmenter, Silhouettes, estimate_background, fit_segmenter
 from .track import Kinematics, track
 
 __all__ = [
@@ -33,12 +36,10 @@ __all__ = [
     "WingPart",
     "body_angles",
     "body_rotation",
-    "carve",
     "estimate_background",
     "fit_reconstructor",
     "fit_segmenter",
     "measure_parts",
-    "segment",
     "track",
     "wing_angles",
     "wing_vectors",

@@ -4,9 +4,10 @@ A voxel is occupied when its centre projects inside the silhouette in every came
 around the fly is carved hierarchically: at each coarse level a voxel is kept when, in every
 camera, the silhouette comes within the projected radius of the voxel (a distance transform
 of the silhouette gives that in one look-up), so no voxel that could hold an occupied child is
-lost; kept voxels are split in eight, down to the final voxel size, where centres are tested
-exactly. Cameras are DLT projections (OpenCV pixels) of points in the lab frame; nothing
-assumes orthogonal views or a particular image size.
+lost (the radius reaches the farthest final voxel centre below it); kept voxels are split in
+eight, down to the final voxel size, where centres are tested exactly. The result equals an
+exhaustive carve of the same grid. Cameras are DLT projections (OpenCV pixels) of points in
+the lab frame; nothing assumes orthogonal views or a particular image size.
 """
 
 from __future__ import annotations
@@ -146,7 +147,9 @@ def carve(projections: np.ndarray, full: Sequence[np.ndarray], *, centre, half_s
         size = voxel_mm * 2**level
         x = origin + (idx * 2**level + (2**level - 1) / 2) * voxel_mm
         u, v = _project(p_stack, x)
-        radius = 1.05 * scales * size * np.sqrt(3) / 2 + 1.0
+        # farthest final centre below this voxel, in pixels, plus rounding of both projected
+        # centres (0.5 + 0.71 px) and the distance transform's approximation
+        radius = 1.05 * scales * (size - voxel_mm) * np.sqrt(3) / 2 + 1.3
         keep = np.ones(len(idx), bool)
         for c in range(n_cams):
             d = _lookup(dist[c], u[c], v[c], offs[c], fill=np.inf)

@@ -69,7 +69,9 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     t1 = time.perf_counter()
     parts, status = [], []
     frames = range(movie.n_frames)
-    bar = tqdm(frames, desc=movie.name, unit="frame", disable=not progress, leave=False)
+    # (None: a bar only on a terminal, not in logs)
+    bar = tqdm(frames, desc=movie.name, unit="frame", disable=None if progress else True,
+               leave=False)
     prev = None
     for i in bar:
         r = rec(movie.read(i), prev_axis=prev, keep_hull=hull_dir is not None)

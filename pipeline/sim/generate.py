@@ -155,7 +155,7 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
         writers = [FrameWriter(tmp / (f"{n}.avi" if options.video else n)) for n in rig.names]
         t0 = time.perf_counter()
         for i in tqdm(range(frames), desc=f"render {out.name}", unit="frame",
-                      disable=not progress):
+                      disable=None if progress else True):
             sub = flight_states(result, t_frames[i] + offsets, sc, origin)
             images = renderer.render([model.pose(sub.state(k)) for k in range(len(offsets))])
             for w, img in zip(writers, images, strict=True):

@@ -110,3 +110,24 @@ def test_scenarios_full_size(scenario, tmp_path):
                    pd.read_csv(movie / "truth.csv"))
     failed = {k: round(acc[k], 2) for k, f in ACCURACY_FLOORS.items() if not acc[k] <= f}
     assert not failed
+
+
+def test_carve_equals_exhaustive_carve_on_a_fly(small_movie):
+    """Thin wings included: the coarse-to-fine carve loses no voxel of the exhaustive one."""
+    import hullrec.carve as hc
+    from hullrec.reconstruct import fit_reconstructor, locate_fly
+    from pipeline.moviedir import open_movie
+
+    with open_movie(small_movie) as m:
+        rec = fit_reconstructor(m.calibration, m.sample(16)[1])
+        for i in (3, 50):
+            frames = m.read(i)
+            centre, _ = locate_fly(rec.projections, frames, rec.segmenters)
+            full = [s.full for s in rec.silhouettes(frames, centre)]
+            hull = hc.carve(rec.projections, full, centre=centre, half_size_mm=3.6)
+            mid = hull.origin + (hull.shape[0] - 1) / 2 * hull.voxel_mm
+            naive = hc.carve_naive(rec.projections, full, centre=mid,
+                                   half_size_mm=hull.shape[0] * hull.voxel_mm / 2)
+            a = {tuple(x) for x in np.round(hull.points, 5)}
+            b = {tuple(x) for x in np.round(naive, 5)}
+            assert a == b and len(a) > 3000
