@@ -360,11 +360,23 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     else:
         return FrameParts(centroid, axis, NAN3, NAN3, False, len(bpts), 0,
                           WingPart.missing(len(wpts)), WingPart.missing(0))
-    side = d @ normal
-    parts = [_wing(wpts[sel], centroid, tip_fraction=tip_fraction, min_count=min_wing_voxels,
-                   keep_points=keep_points, hull_chord=hull_chord)
-             for sel in (side > 0, side <= 0)]
+    def split(normal):
+        side = d @ normal
+        return [_wing(wpts[sel], centroid, tip_fraction=tip_fraction,
+                      min_count=min_wing_voxels, keep_points=keep_points,
+                      hull_chord=hull_chord) for sel in (side > 0, side <= 0)]
+
+    parts = split(normal)
     if not pin_found:
+        # Without a pin the hinges set the roll: they are mirror images through the sagittal
+        # plane, so the line between the wing roots (nearest the hinges) is across it.
+        if all(np.isfinite(w.root).all() for w in parts):
+            across = parts[0].root - parts[1].root
+            across -= np.dot(across, axis) * axis
+            if np.linalg.norm(across) > 0:
+                normal = _unit(across)
+                dorsal = _unit(np.cross(axis, normal))
+                parts = split(normal)
         # hinges are dorsal: the wing roots decide the dorsal sign
         roots = [w.root for w in parts if np.isfinite(w.root).all()]
         if roots and np.mean([np.dot(r - centroid, dorsal) for r in roots]) < 0:

@@ -24,6 +24,7 @@ from .segment import (
     Silhouettes,
     estimate_background,
     fit_segmenter,
+    remove_legs,
     segment,
 )
 from .track import fit_hinge
@@ -139,7 +140,8 @@ class FrameReconstructor:
             H, W = f.shape
             r0, r1 = int(max(0, np.floor(v.min()) - 2)), int(min(H, np.ceil(v.max()) + 3))
             c0, c1 = int(max(0, np.floor(u.min()) - 2)), int(min(W, np.ceil(u.max()) + 3))
-            out.append(segment(f, s, roi=(r0, max(r0, r1), c0, max(c0, c1))))
+            sil = segment(f, s, roi=(r0, max(r0, r1), c0, max(c0, c1)))
+            out.append(remove_legs(sil, margin_px=max(1, s.open_px // 2)))
         return out
 
     def __call__(self, frames: Sequence[np.ndarray], *, prev_axis: np.ndarray | None = None,

@@ -32,6 +32,7 @@ __all__ = [
     "Silhouettes",
     "estimate_background",
     "fit_segmenter",
+    "remove_legs",
     "segment",
 ]
 
@@ -247,6 +248,35 @@ def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
         z[r0:r1, c0:c1] = m
         out.append(z)
     return Silhouettes(*out, roi=(r0, r1, c0, c1))
+
+
+def remove_legs(sil: Silhouettes, margin_px: int, min_px: int = 4) -> Silhouettes:
+    """Take thin dark appendages other than the pin (legs) out of the silhouettes.
+
+    The thin dark parts are the dark silhouette outside the (dilated) body; the largest of
+    them is the pin (0.15 mm thick and 1.5-2 mm long, more than any leg), the others are legs.
+    Legs would otherwise join the wing voxels; they are removed, slightly dilated, from the
+    full and dark silhouettes (where a leg crosses a wing the wing loses a thin slot).
+    """
+    d, (r0, c0) = sil.crop("dark")
+    b, _ = sil.crop("body")
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+    thin = d & (1 - cv2.dilate(b, k))
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(thin, connectivity=8)
+    if n <= 2:
+        return sil
+    area = stats[1:, cv2.CC_STAT_AREA]
+    legs = np.zeros(n, np.uint8)
+    legs[1:] = area >= min_px
+    legs[1 + int(np.argmax(area))] = 0  # the pin
+    if not legs.any():
+        return sil
+    leg = cv2.dilate(legs[labels], np.ones((3, 3), np.uint8))
+    full, dark = sil.full.copy(), sil.dark.copy()
+    h, w = leg.shape
+    full[r0:r0 + h, c0:c0 + w] &= 1 - leg
+    dark[r0:r0 + h, c0:c0 + w] &= 1 - leg
+    return Silhouettes(full, dark, sil.body, roi=sil.roi)
 
 
 def _clean(mask: np.ndarray) -> np.ndarray:

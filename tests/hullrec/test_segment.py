@@ -4,7 +4,13 @@ import cv2
 import numpy as np
 import pytest
 
-from hullrec.segment import BackgroundError, estimate_background, fit_segmenter, segment
+from hullrec.segment import (
+    BackgroundError,
+    estimate_background,
+    fit_segmenter,
+    remove_legs,
+    segment,
+)
 
 
 def _scene(rng, n=40, h=120, w=160, still=False):
@@ -76,3 +82,18 @@ def test_no_fly_is_a_clear_error(rng):
     flat = np.full((10, 50, 60), 180, np.uint8) + rng.integers(0, 3, (10, 50, 60)).astype(np.uint8)
     with pytest.raises(BackgroundError, match="cam9: no fly in view"):
         fit_segmenter(flat, estimate_background(flat), open_px=3, name="cam9")
+
+
+def test_legs_leave_the_silhouettes_but_the_pin_stays(rng):
+    frames, _, _, _ = _scene(rng, n=12)
+    img = frames[3].copy()
+    cv2.line(img, (50, 60), (50, 18), 20, 3)   # the pin: thick and long
+    cv2.line(img, (50, 65), (62, 100), 20, 1)  # a leg: thin and shorter
+    seg = fit_segmenter(frames, estimate_background(frames), open_px=7)
+    s = segment(img, seg)
+    assert s.dark[85:100, 55:66].any()         # the leg is dark before
+    out = remove_legs(s, margin_px=3)
+    assert not out.full[85:100, 55:66].any()   # and gone after, from both masks
+    assert not out.dark[85:100, 55:66].any()
+    assert out.dark[22:40, 49:52].all()        # the pin is kept
+    np.testing.assert_array_equal(out.body, s.body)
