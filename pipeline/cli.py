@@ -350,6 +350,39 @@ def process(paths, out, calibration, config_path, overwrite, export_hull):
         raise SystemExit(1)
 
 
+@cli.command()
+@click.argument("kinematics", type=click.Path(dir_okay=False))
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), required=True,
+              help="Frames per second of the movie.")
+@click.option("--onset-frame", type=click.IntRange(min=0), required=True,
+              help="Frame of the perturbation onset (t = 0).")
+@click.option("-o", "--output", "out", required=True, type=click.Path(file_okay=False),
+              help="Folder for wingbeats.csv and summary.json.")
+@user_errors
+def analyze(kinematics, fps, onset_frame, out):
+    """Wingbeats, torque, latency, correction time and controller fit of a kinematics table."""
+    from .analysis import analyze_file
+
+    s = analyze_file(kinematics, out, fps=fps, onset_frame=onset_frame)
+
+    def fmt(v, unit=""):
+        return "-" if v is None else f"{v:.1f}{unit}"
+
+    click.echo(f"max pitch deflection {fmt(s['max_pitch_deflection_deg'], '°')}, latency "
+               f"{fmt(s['latency_ms'], ' ms')}, correction time "
+               f"{fmt(s['correction_time_ms'], ' ms')}")
+    c = s["controller"]
+    if c is None:
+        click.echo(f"controller: none ({s['controller_reason']})")
+    else:
+        click.echo(f"PI fit over {c['n_beats']} wingbeats: K_i {c['K_i']:.2f} "
+                   f"[{c['K_i_ci'][0]:.2f}, {c['K_i_ci'][1]:.2f}], K_p {c['K_p_ms']:.1f} ms "
+                   f"[{c['K_p_ms_ci'][0]:.1f}, {c['K_p_ms_ci'][1]:.1f}], ΔT "
+                   f"{c['delta_T_ms']:.1f} ms [{c['delta_T_ms_ci'][0]:.1f}, "
+                   f"{c['delta_T_ms_ci'][1]:.1f}], RMS {c['rms_deg']:.1f}°")
+    click.echo(f"wrote {out}/wingbeats.csv and {out}/summary.json")
+
+
 def main() -> None:
     """Entry point of the ``hullrec`` console script."""
     cli()

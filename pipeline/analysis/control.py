@@ -1,0 +1,121 @@
+"""The paper's controller fit: Δφ_front = K_p θ̇(t − ΔT) + K_i Δθ(t − ΔT), one point per beat.
+
+For a fixed delay the model is linear in the gains, so the global least-squares minimum over
+a dense ΔT grid is exact: ordinary least squares at every ΔT, then the best ΔT. Confidence
+intervals are χ²-based (Δχ² = 1 with σ² from the best fit's residuals): for each ΔT the
+gains' χ² is a quadratic, and a parameter's interval is the range of values it takes inside
+the χ²_min + 1 region over all ΔT.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+__all__ = ["ControllerFit", "fit_controller"]
+
+
+@dataclass(frozen=True)
+class ControllerFit:
+    """A fitted controller (gains: K_i dimensionless, deg per deg; K_p in ms).
+
+    ``*_ci`` are ``(low, high)``; ``rms_deg`` the RMS residual of Δφ_front; ``kind`` one of
+    ``pi``, ``p``, ``i``.
+    """
+
+    kind: str
+    K_i: float
+    K_p_ms: float
+    delta_T_ms: float
+    K_i_ci: tuple[float, float]
+    K_p_ms_ci: tuple[float, float]
+    delta_T_ms_ci: tuple[float, float]
+    rms_deg: float
+    n_beats: int
+
+    def to_dict(self) -> dict:
+        return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
+
+
+def fit_controller(beat_t_ms: np.ndarray, delta_phi_front_deg: np.ndarray, t_ms: np.ndarray,
+                   delta_pitch_deg: np.ndarray, pitch_rate_deg_s: np.ndarray, *,
+                   kind: str = "pi", delays_ms: np.ndarray | None = None) -> ControllerFit:
+    """Fit the controller to the wingbeats (see the module notes).
+
+    Parameters
+    ----------
+    beat_t_ms, delta_phi_front_deg : numpy.ndarray, shape (k,)
+        One point per wingbeat.
+    t_ms, delta_pitch_deg, pitch_rate_deg_s : numpy.ndarray, shape (n,)
+        The body's pitch change from its reference and pitch rate, per frame.
+    kind : {"pi", "p", "i"}
+    delays_ms : numpy.ndarray, optional
+        ΔT grid; default 0 to 20 ms every 0.05 ms.
+
+    Raises
+    ------
+    ValueError
+        Fewer beats than parameters + 2.
+    """
+    delays = np.arange(0.0, 20.0 + 1e-9, 0.05) if delays_ms is None else np.asarray(delays_ms)
+    y = np.asarray(delta_phi_front_deg, float)
+    tb = np.asarray(beat_t_ms, float)
+    ok = np.isfinite(y) & np.isfinite(tb)
+    y, tb = y[ok], tb[ok]
+    cols = {"pi": (0, 1), "p": (1,), "i": (0,)}[kind]
+    n_par = len(cols) + 1
+    if len(y) < n_par + 2:
+        raise ValueError(f"{len(y)} wingbeats are too few to fit a {kind.upper()} controller")
+    t = np.asarray(t_ms, float)
+    fin = np.isfinite(delta_pitch_deg) & np.isfinite(pitch_rate_deg_s)
+    res = []
+    for d in delays:
+        tt = tb - d
+        x = np.column_stack([np.interp(tt, t[fin], np.asarray(delta_pitch_deg)[fin]),
+                             np.interp(tt, t[fin], np.asarray(pitch_rate_deg_s)[fin]) / 1e3])
+        inside = (tt >= t[fin][0]) & (tt <= t[fin][-1])
+        x = x[:, cols]
+        x[~inside] = np.nan
+        good = np.isfinite(x).all(1)
+        a, yy = x[good], y[good]
+        if len(yy) < n_par + 2:
+            res.append((np.inf, None, None, 0))
+            continue
+        coef, *_ = np.linalg.lstsq(a, yy, rcond=None)
+        ssr = float(np.sum((yy - a @ coef) ** 2))
+        res.append((ssr, coef, np.linalg.pinv(a.T @ a), len(yy)))
+    ssr = np.array([r[0] for r in res])
+    best = int(np.argmin(ssr))
+    ssr_min, coef, _, n = res[best]
+    if coef is None:
+        raise ValueError("no delay leaves enough wingbeats to fit the controller")
+    sigma2 = max(ssr_min / max(n - n_par, 1), 1e-12)
+    chi_min = ssr_min / sigma2
+    lo = np.full(len(cols), np.inf)
+    hi = np.full(len(cols), -np.inf)
+    d_in = []
+    for d, (s, c, cov, _) in zip(delays, res, strict=True):
+        if c is None:
+            continue
+        room = chi_min + 1.0 - s / sigma2
+        if room < 0:
+            continue
+        d_in.append(d)
+        half = np.sqrt(room * sigma2 * np.diag(cov))
+        lo = np.minimum(lo, c - half)
+        hi = np.maximum(hi, c + half)
+    gains = dict(zip(cols, coef, strict=True))
+    ci = {c: (float(lo[k]), float(hi[k])) for k, c in enumerate(cols)}
+    nan2 = (float("nan"), float("nan"))
+    return ControllerFit(
+        kind=kind,
+        K_i=float(gains.get(0, 0.0)),
+        K_p_ms=float(gains.get(1, 0.0)),
+        delta_T_ms=float(delays[best]),
+        K_i_ci=ci.get(0, nan2),
+        K_p_ms_ci=ci.get(1, nan2),
+        delta_T_ms_ci=(float(min(d_in)), float(max(d_in))),
+        rms_deg=float(np.sqrt(ssr_min / n)),
+        n_beats=int(n),
+    )

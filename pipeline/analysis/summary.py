@@ -1,0 +1,167 @@
+"""One movie's analysis: wingbeats table and summary (CONVENTIONS.md ``wingbeats.csv``,
+``summary.json``)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from hullrec.morphology import Morphology
+
+from ..errors import InputError
+from ..tables import KINEMATICS_COLUMNS
+from .control import fit_controller
+from .timing import perturbation_timing
+from .torque import quasi_steady_torque
+from .wingbeats import find_wingbeats
+
+__all__ = ["MIN_DEFLECTION_DEG", "analyze_file", "analyze_table"]
+
+#: Below this wingbeat-mean pitch deflection a movie counts as unperturbed (no controller).
+MIN_DEFLECTION_DEG = 5.0
+
+
+def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
+                  morphology: Morphology | None = None, fit_window_ms: float = 80.0,
+                  name: str = "kinematics") -> tuple[pd.DataFrame, dict]:
+    """Wingbeats, torque, timing and controller fit of one kinematics table.
+
+    Parameters
+    ----------
+    table : pandas.DataFrame
+        CONVENTIONS.md columns (``frame`` and the 12 DOF; ``t_ms`` is recomputed from
+        ``fps`` and ``onset_frame``). A ``body_pitch_continuous_deg`` column, when present, is
+        used for the pitch (it continues past ±90°).
+    fps, onset_frame :
+    fit_window_ms : float
+        Wingbeats from 10 ms before to this long after the onset enter the controller fit.
+    name : str
+        For messages.
+
+    Returns
+    -------
+    wingbeats : pandas.DataFrame
+    summary : dict
+
+    Raises
+    ------
+    InputError
+        Missing columns, too few wingbeats.
+    """
+    missing = [c for c in KINEMATICS_COLUMNS if c != "t_ms" and c not in table.columns]
+    if missing:
+        raise InputError(f"{name}: missing column(s) {', '.join(missing)}")
+    t = 1000.0 * (table["frame"].to_numpy() - onset_frame) / fps
+    pitch_col = "body_pitch_continuous_deg" if "body_pitch_continuous_deg" in table else \
+        "body_pitch_deg"
+    pitch = table[pitch_col].to_numpy(float)
+    if np.isfinite(pitch).sum() < 8:
+        raise InputError(f"{name}: too few frames with a body pitch")
+    fin = np.isfinite(pitch)
+    rate = np.full_like(pitch, np.nan)
+    rate[fin] = np.gradient(pitch[fin], t[fin] / 1e3)
+    try:
+        beats = find_wingbeats(t, table["left_stroke_deg"].to_numpy(float),
+                               table["right_stroke_deg"].to_numpy(float))
+    except ValueError as exc:
+        raise InputError(f"{name}: {exc}") from None
+    if len(beats) < 3:
+        raise InputError(f"{name}: only {len(beats)} wingbeats found (need 3 or more)")
+    torque = quasi_steady_torque(table, fps, morphology)[:, 1]
+    m = morphology or Morphology()
+    front = beats.phi_front["mean"]
+    pre = beats.t_ms < 0
+    base = np.nanmean(front[pre]) if np.isfinite(front[pre]).any() else front[0]
+    dphi = front - base
+
+    def beat_mean(x):
+        return np.array([np.nanmean(x[a:b]) if np.isfinite(x[a:b]).any() else np.nan
+                         for a, b in zip(beats.start, beats.stop, strict=True)])
+
+    wb = pd.DataFrame({
+        "beat": np.arange(len(beats)),
+        "t_ms": beats.t_ms,
+        "phi_front_deg": front,
+        "phi_back_deg": beats.phi_back["mean"],
+        "delta_phi_front_deg": dphi,
+        "body_pitch_deg": beat_mean(pitch),
+        "body_pitch_rate_deg_s": beat_mean(rate),
+        "pitch_torque_nNm": beat_mean(torque) * 1e9,
+        "pitch_acceleration_rad_s2": beat_mean(torque) / m.pitch_inertia_kg_m2,
+        "left_phi_front_deg": beats.phi_front["left"],
+        "right_phi_front_deg": beats.phi_front["right"],
+        "left_phi_back_deg": beats.phi_back["left"],
+        "right_phi_back_deg": beats.phi_back["right"],
+    })
+    timing = perturbation_timing(t, pitch, beats.t_ms, dphi)
+    summary = {
+        "fps": fps,
+        "onset_frame": int(onset_frame),
+        "n_beats": len(beats),
+        "pitch_ref_deg": timing.pitch_ref_deg,
+        "phi_front_baseline_deg": float(base),
+        "max_pitch_deflection_deg": timing.max_deflection_deg,
+        "max_pitch_deflection_ms": timing.max_deflection_ms,
+        "latency_ms": timing.latency_ms,
+        "correction_time_ms": timing.correction_time_ms,
+        "controller": None,
+        "controller_p": None,
+        "controller_i": None,
+        "controller_reason": None,
+    }
+    if not np.isfinite(timing.max_deflection_deg) or \
+            abs(timing.max_deflection_deg) < MIN_DEFLECTION_DEG:
+        summary["controller_reason"] = (
+            f"no perturbation: the pitch deflection ({timing.max_deflection_deg:.1f}°) is "
+            f"below {MIN_DEFLECTION_DEG:g}°")
+        summary["latency_ms"] = summary["correction_time_ms"] = None
+        return wb, summary
+    use = (beats.t_ms >= -10.0) & (beats.t_ms <= fit_window_ms)
+    dtheta = pitch - timing.pitch_ref_deg
+    for key, kind in (("controller", "pi"), ("controller_p", "p"), ("controller_i", "i")):
+        try:
+            fit = fit_controller(beats.t_ms[use], dphi[use], t, dtheta, rate, kind=kind)
+            summary[key] = fit.to_dict()
+        except ValueError as exc:
+            summary["controller_reason"] = str(exc)
+    return wb, summary
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float | np.floating):
+        return None if not np.isfinite(x) else float(x)
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+def analyze_file(path, out_dir, *, fps: float, onset_frame: int,
+                 morphology: Morphology | None = None) -> dict:
+    """Analyse a kinematics CSV into ``OUT_DIR/wingbeats.csv`` and ``OUT_DIR/summary.json``.
+
+    Both files are written atomically, and only when the analysis succeeded.
+    """
+    import json
+    from pathlib import Path
+
+    from calibration.io import atomic_write_text
+
+    path = Path(path)
+    try:
+        table = pd.read_csv(path)
+    except FileNotFoundError:
+        raise InputError(f"{path}: kinematics file not found") from None
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not a readable CSV ({exc})") from None
+    wb, summary = analyze_table(table, fps, onset_frame, morphology=morphology,
+                                name=str(path))
+    summary = _jsonable({"kinematics": str(path), **summary})
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(out / "wingbeats.csv", wb.to_csv(index=False, float_format="%.6g"))
+    atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
+    return summary

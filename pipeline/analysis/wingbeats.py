@@ -1,0 +1,70 @@
+"""Wingbeats from the stroke angles: front flips, front and back stroke angle per beat."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.signal import find_peaks
+
+__all__ = ["Wingbeats", "find_wingbeats"]
+
+
+@dataclass(frozen=True)
+class Wingbeats:
+    """One entry per wingbeat (front flip to next front flip).
+
+    Attributes
+    ----------
+    start, stop : numpy.ndarray of int, shape (n,)
+        Frame indices of the beat's front flip and of the next one.
+    t_ms : numpy.ndarray, shape (n,)
+        Time of the beat's front flip (ms, 0 = onset).
+    phi_front, phi_back : dict of str to numpy.ndarray, shape (n,)
+        ``left``, ``right``, ``mean`` (deg): minimum and maximum stroke angle of the beat.
+    """
+
+    start: np.ndarray
+    stop: np.ndarray
+    t_ms: np.ndarray
+    phi_front: dict
+    phi_back: dict
+
+    def __len__(self) -> int:
+        return len(self.start)
+
+
+def find_wingbeats(t_ms: np.ndarray, left_deg: np.ndarray, right_deg: np.ndarray,
+                   freq_hz: float = 250.0) -> Wingbeats:
+    """Front flips (minima of the two wings' mean stroke angle) and per-beat extremes.
+
+    Parameters
+    ----------
+    t_ms : numpy.ndarray, shape (n,)
+    left_deg, right_deg : numpy.ndarray, shape (n,)
+        Stroke angles (deg), NaN where not measured (a wing missing uses the other).
+    freq_hz : float
+        Expected wingbeat frequency: minima closer than half a period are one flip.
+    """
+    stroke = np.nanmean(np.vstack([left_deg, right_deg]), axis=0) \
+        if np.isfinite(right_deg).any() else np.asarray(left_deg, float)
+    fin = np.isfinite(stroke)
+    if fin.sum() < 4:
+        raise ValueError("too few frames with a stroke angle to find wingbeats")
+    dt = np.nanmedian(np.diff(t_ms))
+    filled = np.interp(np.arange(len(stroke)), np.flatnonzero(fin), stroke[fin])
+    period = 1000.0 / freq_hz / dt
+    flips, _ = find_peaks(-filled, distance=max(1, int(0.5 * period)),
+                          prominence=20.0)
+    start, stop = flips[:-1], flips[1:]
+    front, back = {}, {}
+    for key, s in (("left", left_deg), ("right", right_deg), ("mean", stroke)):
+        s = np.asarray(s, float)
+        f, b = np.full(len(start), np.nan), np.full(len(start), np.nan)
+        for k, (a, z) in enumerate(zip(start, stop, strict=True)):
+            seg = s[max(0, a - 2):z]  # the flip itself belongs to this beat
+            if np.isfinite(seg).mean() >= 0.8:
+                f[k], b[k] = np.nanmin(seg), np.nanmax(seg)
+        front[key], back[key] = f, b
+    return Wingbeats(start=start, stop=stop, t_ms=np.asarray(t_ms, float)[start],
+                     phi_front=front, phi_back=back)

@@ -1,0 +1,106 @@
+"""Analysis of one movie: torque, wingbeats, timing, controller fit, summary and CLI."""
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from pipeline.analysis import analyze_table, fit_controller, perturbation_timing
+from pipeline.analysis.torque import quasi_steady_torque
+from pipeline.cli import cli
+from pipeline.errors import InputError
+
+SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "pitch-up"
+
+
+@pytest.fixture(scope="module")
+def truth():
+    return pd.read_csv(SAMPLE / "truth.csv")
+
+
+def test_torque_from_kinematics_is_the_simulators(truth):
+    q = quasi_steady_torque(truth, 8000.0)[:, 1] * 1e9
+    ref = truth["pitch_torque_nNm"].to_numpy()
+    err = np.sqrt(np.mean((q - ref)[2:-2] ** 2))
+    assert err < 0.02 * np.ptp(ref)
+
+
+def test_controller_fit_is_exact_on_exact_data(rng):
+    t = np.arange(-20, 80, 0.125)
+    dtheta = 25 * np.exp(-(((t - 18) / 12) ** 2)) * (t > 0)
+    rate = np.gradient(dtheta, t / 1e3)
+    tb = np.arange(-8, 70, 4.0) + rng.uniform(0, 4)
+    k_i, k_p, delay = 0.4, 8.0, 5.5
+    dphi = k_i * np.interp(tb - delay, t, dtheta) + k_p * np.interp(tb - delay, t, rate) / 1e3
+    fit = fit_controller(tb, dphi, t, dtheta, rate)
+    assert fit.K_i == pytest.approx(k_i, abs=1e-6)
+    assert fit.K_p_ms == pytest.approx(k_p, abs=1e-5)
+    assert fit.delta_T_ms == pytest.approx(delay, abs=1e-9)
+    assert fit.rms_deg < 1e-6
+    noisy = dphi + rng.normal(0, 1.0, len(dphi))
+    fit = fit_controller(tb, noisy, t, dtheta, rate)
+    assert fit.K_i_ci[0] <= fit.K_i <= fit.K_i_ci[1]
+    assert fit.delta_T_ms_ci[0] <= fit.delta_T_ms <= fit.delta_T_ms_ci[1]
+    p_only = fit_controller(tb, dphi, t, dtheta, rate, kind="p")
+    assert p_only.K_i == 0.0 and p_only.rms_deg > 0
+    with pytest.raises(ValueError, match="too few"):
+        fit_controller(tb[:3], dphi[:3], t, dtheta, rate)
+
+
+def test_timing_on_a_known_response():
+    t = np.arange(-10, 100, 0.125)
+    pitch = 45 + 30 * np.where(t > 0, (t / 15) * np.exp(1 - t / 15), 0.0)
+    beat_t = np.arange(-8, 100, 4.0)
+    dphi = np.where(beat_t > 9, 6.0, 0.0)
+    tm = perturbation_timing(t, pitch, beat_t, dphi)
+    assert tm.pitch_ref_deg == pytest.approx(45.0)
+    assert tm.max_deflection_deg == pytest.approx(30.0, abs=0.5)
+    assert tm.max_deflection_ms == pytest.approx(15.0, abs=1.0)
+    # 10 % of the peak: (t/15) e^(1-t/15) = 0.1 at t ≈ 73.4 ms
+    assert tm.correction_time_ms == pytest.approx(73.4, abs=1.0)
+    assert tm.latency_ms == 12.0
+
+
+def test_sample_truth_analysis(truth):
+    wb, s = analyze_table(truth, 8000.0, 80)
+    assert list(wb.columns[:8]) == ["beat", "t_ms", "phi_front_deg", "phi_back_deg",
+                                    "delta_phi_front_deg", "body_pitch_deg",
+                                    "body_pitch_rate_deg_s", "pitch_torque_nNm"]
+    assert s["max_pitch_deflection_deg"] == pytest.approx(25, abs=1.5)
+    assert 5 <= s["latency_ms"] <= 15
+    assert 30 <= s["correction_time_ms"] <= 50
+    c = s["controller"]
+    # the simulated fly: K_i 0.3, K_p 7 ms, ΔT 6 ms (the paper's population spread)
+    assert abs(c["K_i"] - 0.3) <= 0.15 and abs(c["K_p_ms"] - 7) <= 2.1
+    assert abs(c["delta_T_ms"] - 6) <= 1.7
+
+
+def test_no_perturbation_gives_no_controller(truth):
+    calm = truth[truth.t_ms < 0].copy()
+    calm = pd.concat([calm] * 4, ignore_index=True)
+    calm["frame"] = np.arange(len(calm))
+    _, s = analyze_table(calm, 8000.0, 100)
+    assert s["controller"] is None and "no perturbation" in s["controller_reason"]
+    assert s["latency_ms"] is None
+
+
+def test_bad_tables(truth, tmp_path):
+    with pytest.raises(InputError, match="missing column"):
+        analyze_table(truth.drop(columns=["left_stroke_deg"]), 8000.0, 80)
+    with pytest.raises(InputError, match="wingbeats"):
+        analyze_table(truth.iloc[:40], 8000.0, 10)
+    runner = CliRunner()
+    r = runner.invoke(cli, ["analyze", str(tmp_path / "nope.csv"), "--fps", "8000",
+                            "--onset-frame", "0", "-o", str(tmp_path / "out")])
+    assert r.exit_code == 1 and "kinematics file not found" in r.output
+    r = runner.invoke(cli, ["analyze", str(SAMPLE / "truth.csv"), "--fps", "8000",
+                            "--onset-frame", "80", "-o", str(tmp_path / "out")])
+    assert r.exit_code == 0, r.output
+    s = json.loads((tmp_path / "out" / "summary.json").read_text())
+    for key in ("latency_ms", "correction_time_ms", "max_pitch_deflection_deg", "controller"):
+        assert key in s
+    assert set(s["controller"]) >= {"K_i", "K_p_ms", "delta_T_ms", "K_i_ci", "K_p_ms_ci",
+                                    "delta_T_ms_ci", "rms_deg", "n_beats"}
