@@ -77,11 +77,9 @@ def _dark_centroid(frame: np.ndarray, seg: Segmenter) -> tuple[np.ndarray, bool]
     r0, r1 = max(0, y - k), min(H, y + h + k)
     c0, c1 = max(0, x - k), min(W, x + w + k)
     win = frame[r0:r1, c0:c1] < g * seg._dark[r0:r1, c0:c1]
-    edge = r0 <= 0 or c0 <= 0 or r1 >= H or c1 >= W
-    if edge:
-        edge = bool(win[0].any() or win[-1].any() or win[:, 0].any() or win[:, -1].any()) \
-            and ((r0 <= 0 and win[0].any()) or (r1 >= H and win[-1].any())
-                 or (c0 <= 0 and win[:, 0].any()) or (c1 >= W and win[:, -1].any()))
+    # the body touches the border when dark pixels lie on a window edge that is the image's
+    edge = ((r0 == 0 and win[0].any()) or (r1 == H and win[-1].any())
+            or (c0 == 0 and win[:, 0].any()) or (c1 == W and win[:, -1].any()))
     m = cv2.moments(win.astype(np.uint8), binaryImage=True)
     if m["m00"] < 6:
         return None

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 import logging
 import os
+import shutil
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -134,11 +135,17 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
     with open_movie(path, calibration) as movie:
         out = Path(out_root) / movie.name
         hull_dir = None
-        if export_hull:
-            hull_dir = out / "hull"
-            hull_dir.mkdir(parents=True, exist_ok=True)
-        kin, status, rec, secs = reconstruct_movie(movie, cfg, progress=progress,
-                                                   hull_dir=hull_dir)
+        if export_hull:  # filled under a temporary name, renamed once the movie succeeded
+            hull_dir = out / ".hull.partial"
+            shutil.rmtree(hull_dir, ignore_errors=True)
+            hull_dir.mkdir(parents=True)
+        try:
+            kin, status, rec, secs = reconstruct_movie(movie, cfg, progress=progress,
+                                                       hull_dir=hull_dir)
+        except BaseException:
+            if hull_dir is not None:
+                shutil.rmtree(hull_dir, ignore_errors=True)
+            raise
         table = _table(kin, movie, status)
         n = movie.n_frames
         missing = {k: int(np.sum(kin.quality[k] == "missing")) for k in kin.quality}
@@ -163,6 +170,9 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "kinematics.csv", table.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "reconstruction.json", json.dumps(info, indent=2) + "\n")
+    if hull_dir is not None:
+        shutil.rmtree(out / "hull", ignore_errors=True)
+        os.replace(hull_dir, out / "hull")
     dt = time.perf_counter() - t0
     log.info("%s: %d frames in %.1f s; filled %s; missing %s", movie.name, n, dt, kin.filled,
              missing)

@@ -63,9 +63,12 @@ def test_fly_out_of_view_gives_nan_rows(small_movie, tmp_path):
     with FrameWriter(movie / "xy.avi") as w:
         for i, f in enumerate(frames):
             w.write(empty if 60 <= i < 80 else f)
-    res = process_movie(movie, tmp_path / "out")
+    res = process_movie(movie, tmp_path / "out", export_hull=True)
     table = pd.read_csv(res.out_dir / "kinematics.csv")
     assert table.loc[60:79, "x_mm"].isna().all()
+    hulls = sorted((res.out_dir / "hull").glob("*.npz"))
+    assert len(hulls) == 140  # every frame but the 20 without a fly
+    assert not (res.out_dir / ".hull.partial").exists()
     assert (table.loc[60:79, "status"] == "no-fly").all()
     assert table.loc[100:, "body_pitch_deg"].notna().all()
 
