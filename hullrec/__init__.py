@@ -10,8 +10,8 @@ Knows cameras through :mod:`calibration`, nothing of movie files (see :mod:`pipe
 - :mod:`hullrec.reconstruct`: one frame set to its parts; per-movie fitting (hinges);
 - :mod:`hullrec.track`: parts over time to 12-DOF kinematics.
 
-(The functions :func:`hullrec.carve.carve` and :func:`hullrec.segment.segment` are used from
-their modules, whose names they share.)
+(The functions :func:`hullrec.carve.carve`, :func:`hullrec.segment.segment` and
+:func:`hullrec.track.track` are used from their modules, whose names they share.)
 """
 
 from .angles import body_angles, body_rotation, wing_angles, wing_vectors
@@ -21,7 +21,7 @@ from .morphology import Morphology
 from .parts import FrameParts, WingPart, measure_parts
 from .reconstruct import FrameReconstructor, FrameResult, fit_reconstructor
 from .segment import Segmenter, Silhouettes, estimate_background, fit_segmenter
-from .track import Kinematics, track
+from .track import Kinematics
 
 __all__ = [
     "FrameParts",
@@ -40,7 +40,6 @@ __all__ = [
     "fit_reconstructor",
     "fit_segmenter",
     "measure_parts",
-    "track",
     "wing_angles",
     "wing_vectors",
 ]
