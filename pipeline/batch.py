@@ -1,7 +1,8 @@
 """Many movies: find movie directories under the given paths and process each on its own.
 
-A movie whose ``kinematics.csv`` already exists is skipped unless ``overwrite``; a failed
-movie is reported and the others go on (its previous good results, if any, are untouched).
+A movie whose outputs are complete and current (same inputs and settings) is skipped unless
+``overwrite``; a failed movie is reported and the others go on (its previous good results,
+if any, are untouched).
 """
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ from pathlib import Path
 from hullrec.config import ReconstructionConfig
 
 from .errors import InputError
-from .moviedir import is_movie_dir
-from .process import process_movie
+from .moviedir import is_movie_dir, open_movie
+from .process import input_key, outputs_current, process_movie
 
-__all__ = ["MovieOutcome", "find_movies", "process_all"]
+__all__ = ["MovieOutcome", "find_movies", "process_all", "process_one"]
 
 log = logging.getLogger(__name__)
 
@@ -67,29 +68,81 @@ class MovieOutcome:
     seconds: float
 
 
+def _limit_threads() -> None:
+    """One thread per worker process for OpenCV and the BLAS (workers already share cores)."""
+    import cv2
+
+    cv2.setNumThreads(1)
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+        os.environ[var] = "1"
+
+
+def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | None = None,
+                calibration=None, overwrite: bool = False, progress: bool = False,
+                export_hull: bool = False) -> MovieOutcome:
+    """Process one movie unless its outputs are complete and current; never raises for bad
+    input (the outcome says what went wrong)."""
+    cfg = config or ReconstructionConfig()
+    t0 = time.perf_counter()
+    try:
+        if not overwrite:
+            with open_movie(movie, calibration) as m:
+                key = input_key(m, cfg)
+            if outputs_current(out_root / movie.name, key):
+                return MovieOutcome(movie, "skipped", "outputs are complete and current", 0.0)
+        res = process_movie(movie, out_root, config=cfg, calibration=calibration,
+                            progress=progress, export_hull=export_hull)
+    except (InputError, OSError) as exc:
+        log.error("%s", exc)
+        return MovieOutcome(movie, "failed", str(exc).splitlines()[0],
+                            time.perf_counter() - t0)
+    missing = max(res.missing.get("left", 0), res.missing.get("right", 0))
+    msg = (f"{res.n_frames} frames, {res.frames_per_second:.0f} frame sets/s; filled "
+           f"{sum(res.filled.values())}, wing missing {missing}")
+    return MovieOutcome(movie, "done", msg, res.seconds)
+
+
 def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
                 calibration=None, overwrite: bool = False, progress: bool = False,
-                export_hull: bool = False) -> list[MovieOutcome]:
-    """Process every movie under ``paths`` into ``out_root``; never stops at a failure."""
+                export_hull: bool = False, workers: int = 1) -> list[MovieOutcome]:
+    """Process every movie under ``paths`` into ``out_root``; never stops at a failure.
+
+    Movies whose outputs are complete and made from the same inputs and settings (a hash in
+    ``reconstruction.json``) are skipped, so an interrupted batch resumes where it stopped.
+    With ``workers`` > 1 the movies run in a process pool (one thread each). The outcomes
+    are also written to ``OUT/batch_summary.csv``.
+    """
     out_root = Path(out_root)
-    outcomes = []
-    for movie in find_movies(paths):
-        t0 = time.perf_counter()
-        done = out_root / movie.name / "kinematics.csv"
-        if done.exists() and not overwrite:
-            outcomes.append(MovieOutcome(movie, "skipped", "outputs exist (use --overwrite)",
-                                         0.0))
-            continue
-        try:
-            res = process_movie(movie, out_root, config=config, calibration=calibration,
-                                progress=progress, export_hull=export_hull)
-        except (InputError, OSError) as exc:
-            log.error("%s", exc)
-            outcomes.append(MovieOutcome(movie, "failed", str(exc).splitlines()[0],
-                                         time.perf_counter() - t0))
-            continue
-        missing = max(res.missing.get("left", 0), res.missing.get("right", 0))
-        msg = (f"{res.n_frames} frames, {res.frames_per_second:.0f} frame sets/s; filled "
-               f"{sum(res.filled.values())}, wing missing {missing}")
-        outcomes.append(MovieOutcome(movie, "done", msg, res.seconds))
+    movies = find_movies(paths)
+    kw = dict(config=config, calibration=calibration, overwrite=overwrite,
+              export_hull=export_hull)
+    if workers <= 1 or len(movies) == 1:
+        outcomes = [process_one(m, out_root, progress=progress, **kw) for m in movies]
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        from tqdm import tqdm
+
+        # spawn, not fork: forking a process whose OpenCV/BLAS threads hold locks can hang
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, initializer=_limit_threads,
+                                 mp_context=ctx) as pool:
+            futures = [pool.submit(process_one, m, out_root, **kw) for m in movies]
+            outcomes = [f.result() for f in tqdm(futures, desc="movies", unit="movie",
+                                                  disable=None if progress else True)]
+    _write_summary(out_root, outcomes)
     return outcomes
+
+
+def _write_summary(out_root: Path, outcomes: list[MovieOutcome]) -> None:
+    import pandas as pd
+
+    from calibration.io import atomic_write_text
+
+    table = pd.DataFrame({"movie": [o.movie.name for o in outcomes],
+                          "path": [str(o.movie) for o in outcomes],
+                          "status": [o.status for o in outcomes],
+                          "message": [o.message for o in outcomes],
+                          "seconds": [round(o.seconds, 2) for o in outcomes]})
+    atomic_write_text(out_root / "batch_summary.csv", table.to_csv(index=False))

@@ -329,18 +329,22 @@ def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pu
               help="calibration.toml (default: the movie's, else its parent folder's).")
 @click.option("--config", "config_path", type=click.Path(dir_okay=False), default=None,
               help="TOML file of reconstruction settings ([reconstruction] table).")
-@click.option("--overwrite", is_flag=True, help="Redo movies whose outputs exist.")
+@click.option("--overwrite", is_flag=True,
+              help="Redo movies whose outputs are complete and current.")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Movies processed in parallel (one process each).")
 @click.option("--export-hull", is_flag=True,
               help="Also save the voxel hull of every frame (OUT/MOVIE/hull/*.npz).")
 @user_errors
-def process(paths, out, calibration, config_path, overwrite, export_hull):
+def process(paths, out, calibration, config_path, overwrite, workers, export_hull):
     """Reconstruct 12-DOF kinematics from movie directories (or folders of them)."""
     from .batch import process_all
     from .config import read_config
 
     cfg = read_config(config_path)
     outcomes = process_all(paths, out, config=cfg, calibration=calibration,
-                           overwrite=overwrite, progress=True, export_hull=export_hull)
+                           overwrite=overwrite, progress=True, export_hull=export_hull,
+                           workers=workers)
     width = max(len(o.movie.name) for o in outcomes)
     for o in outcomes:
         click.echo(f"{o.movie.name:{width}s}  {o.status:7s}  {o.message}")

@@ -31,7 +31,7 @@ from .errors import InputError
 from .moviedir import Movie, open_movie
 from .tables import kinematics_table
 
-__all__ = ["ProcessResult", "process_movie", "reconstruct_movie"]
+__all__ = ["ProcessResult", "input_key", "process_movie", "reconstruct_movie"]
 
 log = logging.getLogger(__name__)
 
@@ -100,6 +100,44 @@ def _save_hull(path: Path, result) -> None:
                         voxel_mm=h.voxel_mm)
 
 
+def _file_stamp(path: Path) -> list:
+    """Name, size and modification time of a file, or of every file of a folder."""
+    files = sorted(p for p in path.iterdir() if p.is_file()) if path.is_dir() else [path]
+    return [[p.name, p.stat().st_size, p.stat().st_mtime_ns] for p in files]
+
+
+def input_key(movie: Movie, config: ReconstructionConfig) -> str:
+    """A hash of everything a movie's outputs depend on: camera files (name, size, time),
+    calibration, ``movie.toml``, settings and the hullrec version."""
+    import hashlib
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        ver = version("hullrec")
+    except PackageNotFoundError:  # running from a source tree
+        ver = "source"
+    toml = movie.path / "movie.toml"
+    doc = {
+        "cameras": {n: _file_stamp(r.path) for n, r in movie.readers.items()},
+        "calibration": movie.calibration_path.read_text(encoding="utf-8", errors="replace"),
+        "movie_toml": toml.read_text(encoding="utf-8") if toml.exists() else "",
+        "settings": config.to_dict(),
+        "version": ver,
+    }
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
+
+
+def outputs_current(out_dir: Path, key: str) -> bool:
+    """Whether ``out_dir`` holds complete outputs made from inputs with this key."""
+    info = out_dir / "reconstruction.json"
+    if not (out_dir / "kinematics.csv").is_file() or not info.is_file():
+        return False
+    try:
+        return json.loads(info.read_text()).get("input_key") == key
+    except (OSError, ValueError):
+        return False
+
+
 def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
     n = len(status)
     frame = np.arange(n)
@@ -151,6 +189,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
         missing = {k: int(np.sum(kin.quality[k] == "missing")) for k in kin.quality}
         info = {
             "movie": str(movie.path),
+            "input_key": input_key(movie, cfg),
             "calibration": str(movie.calibration_path),
             "cameras": list(rec.names),
             "frames": n,

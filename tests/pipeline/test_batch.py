@@ -1,0 +1,69 @@
+"""Batches: movies found under experiment folders, failures isolated, resume by input hash,
+parallel workers equal to the serial run."""
+
+import os
+import shutil
+
+import pandas as pd
+import pytest
+
+from hullrec.config import ReconstructionConfig
+from pipeline.batch import find_movies, process_all
+from pipeline.errors import InputError
+from pipeline.sim.generate import GenerateOptions, generate_movie
+
+#: lighter per-movie set-up: these tests are about the batch, not the accuracy
+FAST = ReconstructionConfig(background_frames=16, hinge_frames=6)
+
+
+@pytest.fixture(scope="module")
+def experiment(tmp_path_factory):
+    root = tmp_path_factory.mktemp("exp")
+    movie = root / "day1" / "fly1"
+    generate_movie(movie, GenerateOptions(scenario="pitch-up", frames=72, seed=9,
+                                          image_size=(200, 200)), progress=False)
+    shutil.copytree(movie, root / "day1" / "fly2")
+    bad = root / "day2" / "fly3"
+    bad.mkdir(parents=True)
+    for f in ("calibration.toml", "movie.toml", "xy.avi", "xz.avi", "yz.avi"):
+        shutil.copy(movie / f, bad / f)
+    (bad / "yz.avi").write_bytes(b"not a video")
+    return root
+
+
+def test_find_movies(experiment, tmp_path):
+    names = [m.name for m in find_movies([experiment])]
+    assert names == ["fly1", "fly2", "fly3"]
+    with pytest.raises(InputError, match="no movie directories"):
+        find_movies([tmp_path])
+
+
+def test_batch_isolates_failures_and_resumes(experiment, tmp_path):
+    out = tmp_path / "out"
+    first = {o.movie.name: o for o in process_all([experiment], out, config=FAST)}
+    assert first["fly1"].status == "done" and first["fly2"].status == "done"
+    assert first["fly3"].status == "failed" and "yz.avi" in first["fly3"].message
+    summary = pd.read_csv(out / "batch_summary.csv")
+    assert list(summary.status) == ["done", "done", "failed"]
+    assert not (out / "fly3").exists()
+    # a second run skips what is complete and current ...
+    again = {o.movie.name: o.status for o in process_all([experiment], out, config=FAST)}
+    assert again == {"fly1": "skipped", "fly2": "skipped", "fly3": "failed"}
+    # ... and redoes a movie whose inputs changed
+    movie_toml = experiment / "day1" / "fly2" / "movie.toml"
+    movie_toml.write_text(movie_toml.read_text() + "\n# edited\n")
+    third = {o.movie.name: o.status for o in process_all([experiment], out, config=FAST)}
+    assert third["fly1"] == "skipped" and third["fly2"] == "done"
+
+
+def test_workers_give_the_serial_results(experiment, tmp_path):
+    serial = tmp_path / "serial"
+    parallel = tmp_path / "parallel"
+    process_all([experiment / "day1"], serial, config=FAST)
+    outcomes = process_all([experiment / "day1"], parallel, workers=2, config=FAST)
+    assert [o.status for o in outcomes] == ["done", "done"]
+    for name in ("fly1", "fly2"):
+        a = pd.read_csv(serial / name / "kinematics.csv")
+        b = pd.read_csv(parallel / name / "kinematics.csv")
+        pd.testing.assert_frame_equal(a, b)
+    assert os.path.exists(parallel / "batch_summary.csv")
