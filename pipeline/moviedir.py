@@ -132,14 +132,20 @@ def find_camera_files(folder: str | os.PathLike, names) -> dict[str, Path]:
 
 
 def is_movie_dir(path: str | os.PathLike) -> bool:
-    """Whether a folder looks like a movie directory (``movie.toml`` or camera movie files)."""
+    """Whether a folder looks like a movie directory: ``movie.toml``, camera movie files, or
+    two or more folders of numbered images."""
     path = Path(path)
     if not path.is_dir():
         return False
     if (path / "movie.toml").is_file():
         return True
-    return any(p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES and not p.name.startswith(".")
-               for p in path.iterdir())
+    entries = [p for p in path.iterdir() if not p.name.startswith(".")]
+    if any(p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES for p in entries):
+        return True
+    # cameras as folders of numbered images: at least two such folders
+    image_dirs = [p for p in entries if p.is_dir() and
+                  any(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir())]
+    return len(image_dirs) >= 2
 
 
 def _find_calibration(movie: Path, info: MovieInfo, explicit) -> tuple[Calibration, Path]:

@@ -151,3 +151,14 @@ def test_truncated_frames_are_an_error(tmp_path, rng):
     cv2.imwrite(str(folder / "000001.png"), np.zeros((10, 10), np.uint8))
     with pytest.raises(InputError, match="differs from the first frame"):
         r.read(1)
+
+
+def test_image_folder_movies_are_found(tmp_path, rng):
+    from pipeline.batch import find_movies
+
+    movie = tmp_path / "exp" / "m7"
+    for cam in ("xy", "xz", "yz"):
+        with FrameWriter(movie / cam) as w:
+            for f in _frames(rng, n=3):
+                w.write(f)
+    assert [m.name for m in find_movies([tmp_path / "exp"])] == ["m7"]
