@@ -59,6 +59,21 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
         raise
 
 
+def read_toml(path: str | os.PathLike, error=CalibrationError, what: str = "file") -> dict:
+    """Load a TOML file; a missing, unreadable or invalid file raises ``error`` with a
+    one-line message naming the file."""
+    path = Path(path)
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except FileNotFoundError:
+        raise error(f"{path}: {what} not found") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise error(f"{path}: not valid TOML ({exc})") from None
+    except OSError as exc:
+        raise error(f"{path}: cannot read ({exc.strerror})") from None
+
+
 def _umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
@@ -159,15 +174,7 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
         message names the file.
     """
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
-    except FileNotFoundError:
-        raise CalibrationError(f"{path}: calibration file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise CalibrationError(f"{path}: not valid TOML ({exc})") from None
-    except OSError as exc:
-        raise CalibrationError(f"{path}: cannot read ({exc.strerror})") from None
+    doc = read_toml(path, CalibrationError, "calibration file")
     if doc.get("format") != FORMAT:
         raise CalibrationError(f"{path}: format must be {FORMAT!r}, got {doc.get('format')!r}")
     if doc.get("version") != VERSION:

@@ -20,7 +20,7 @@ import numpy as np
 
 from calibration import dlt_to_matrix
 
-__all__ = ["Hull", "carve", "carve_naive", "projection_matrices"]
+__all__ = ["Hull", "carve", "carve_naive", "pixels_per_mm", "projection_matrices"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -68,7 +68,7 @@ def _project(p_stack: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray
     return u, v
 
 
-def _scale(p: np.ndarray, centre: np.ndarray) -> float:
+def pixels_per_mm(p: np.ndarray, centre: np.ndarray) -> float:
     """Largest image displacement (px) per mm of motion near ``centre`` for one camera."""
     def uv(x):
         h = p @ np.append(x, 1.0)
@@ -138,7 +138,7 @@ def carve(projections: np.ndarray, full: Sequence[np.ndarray], *, centre, half_s
         crop = full[c][r0:r1, c0:c1]
         dist.append(cv2.distanceTransform((crop == 0).astype(np.uint8), cv2.DIST_L2, 5))
         offs.append((r0, c0))
-        scales.append(_scale(p[c], centre))
+        scales.append(pixels_per_mm(p[c], centre))
     scales = np.array(scales)
 
     idx = np.stack(np.meshgrid(*[np.arange(n_top)] * 3, indexing="ij"), -1).reshape(-1, 3)

@@ -29,6 +29,7 @@ import numpy as np
 from scipy import ndimage
 
 from .carve import Hull
+from .segment import thin_parts
 
 __all__ = ["FrameParts", "WingPart", "measure_parts", "silhouette_axis", "silhouette_pin"]
 
@@ -259,11 +260,7 @@ def silhouette_pin(projections: np.ndarray, silhouettes, *, margin_px: int = 3,
     """
     rows = []
     for p, sil in zip(projections, silhouettes, strict=True):
-        d, (r0, c0) = sil.crop("dark")
-        b, _ = sil.crop("body")
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
-        pin = d & (1 - cv2.dilate(b, k))
-        n, labels, stats, _ = cv2.connectedComponentsWithStats(pin, connectivity=8)
+        n, labels, stats, (r0, c0) = thin_parts(sil, margin_px)
         if n < 2:
             continue
         j = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))

@@ -15,7 +15,7 @@ import numpy as np
 
 from calibration import Calibration, to_z_up, triangulate
 
-from .carve import Hull, _scale, carve, projection_matrices
+from .carve import Hull, carve, pixels_per_mm, projection_matrices
 from .config import ReconstructionConfig
 from .parts import FrameParts, measure_parts, silhouette_axis, silhouette_pin
 from .segment import (
@@ -343,9 +343,9 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
             centres.append(x)
     if centres:
         where = np.median(centres, axis=0)
-        px_per_mm = [_scale(pc, where) for pc in p]
+        px_per_mm = [pixels_per_mm(pc, where) for pc in p]
     else:
-        px_per_mm = [_scale(pc, np.zeros(3)) for pc in p]
+        px_per_mm = [pixels_per_mm(pc, np.zeros(3)) for pc in p]
     segs = [replace(s, open_px=max(3, round(cfg.pin_open_mm * k) | 1))
             for s, k in zip(segs, px_per_mm, strict=True)]
     recon = FrameReconstructor(projections=p, R_up=r_up, segmenters=tuple(segs), config=cfg,

@@ -34,6 +34,7 @@ __all__ = [
     "fit_segmenter",
     "remove_legs",
     "segment",
+    "thin_parts",
 ]
 
 
@@ -250,6 +251,22 @@ def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
     return Silhouettes(*out, roi=(r0, r1, c0, c1))
 
 
+def thin_parts(sil: Silhouettes, margin_px: int):
+    """Connected thin dark parts (pin, legs): the dark silhouette outside the dilated body.
+
+    Returns
+    -------
+    n, labels, stats : as ``cv2.connectedComponentsWithStats`` on the segmented window
+    offset : (row, col) of the window in the image
+    """
+    d, offset = sil.crop("dark")
+    b, _ = sil.crop("body")
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(d & (1 - cv2.dilate(b, k)),
+                                                           connectivity=8)
+    return n, labels, stats, offset
+
+
 def remove_legs(sil: Silhouettes, margin_px: int, min_px: int = 4) -> Silhouettes:
     """Take thin dark appendages other than the pin (legs) out of the silhouettes.
 
@@ -258,11 +275,7 @@ def remove_legs(sil: Silhouettes, margin_px: int, min_px: int = 4) -> Silhouette
     Legs would otherwise join the wing voxels; they are removed, slightly dilated, from the
     full and dark silhouettes (where a leg crosses a wing the wing loses a thin slot).
     """
-    d, (r0, c0) = sil.crop("dark")
-    b, _ = sil.crop("body")
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
-    thin = d & (1 - cv2.dilate(b, k))
-    n, labels, stats, _ = cv2.connectedComponentsWithStats(thin, connectivity=8)
+    n, labels, stats, (r0, c0) = thin_parts(sil, margin_px)
     if n <= 2:
         return sil
     area = stats[1:, cv2.CC_STAT_AREA]

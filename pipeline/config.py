@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import fields
 from pathlib import Path
 
+from calibration.io import read_toml
 from hullrec.config import ReconstructionConfig
 
 from .errors import InputError
@@ -23,13 +23,7 @@ def read_config(path: str | os.PathLike | None) -> ReconstructionConfig:
     if path is None:
         return ReconstructionConfig()
     path = Path(path)
-    try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
-    except FileNotFoundError:
-        raise InputError(f"{path}: settings file not found") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    doc = read_toml(path, InputError, "settings file")
     doc = doc.get("reconstruction", doc)
     known = {f.name: f for f in fields(ReconstructionConfig)}
     unknown = sorted(set(doc) - set(known))

@@ -14,13 +14,13 @@ opens and that the cameras agree on the frame count, so a bad movie fails before
 from __future__ import annotations
 
 import os
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from calibration import Calibration, CalibrationError, read_calibration, read_hedrick_csv
+from calibration.io import read_toml
 
 from .errors import InputError
 from .movies import IMAGE_SUFFIXES, VIDEO_SUFFIXES, CameraReader, open_camera
@@ -62,11 +62,7 @@ def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
     path = Path(path)
     if not path.exists():
         return MovieInfo()
-    try:
-        with open(path, "rb") as f:
-            doc = tomllib.load(f)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc})") from None
+    doc = read_toml(path, InputError, "movie.toml")
 
     def number(key, default, kind=float, minimum=0.0):
         if key not in doc:

@@ -117,34 +117,9 @@ def _numbered_images(folder: Path) -> list[Path]:
 
 
 def iter_frames(path: str | os.PathLike) -> Iterator[np.ndarray]:
-    """Frames of a video file or a folder of numbered images, one at a time, as 2D arrays.
-
-    Color frames are converted to grayscale; image bit depth is kept.
-    """
-    path = Path(path)
-    if path.is_dir():
-        for f in _numbered_images(path):
-            img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
-            if img is None:
-                raise InputError(f"{f}: unreadable image")
-            yield img if img.ndim == 2 else cv2.cvtColor(img, cv2.COLOR_BGR2GRAY)
-        return
-    if not path.exists():
-        raise InputError(f"{path}: movie file not found")
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise InputError(f"{path}: OpenCV cannot open this video")
-    try:
-        cap.set(cv2.CAP_PROP_CONVERT_RGB, 0)
-        while True:
-            ok, frame = cap.read()
-            if not ok:
-                break
-            if frame.ndim == 3:
-                frame = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
-            yield frame
-    finally:
-        cap.release()
+    """Frames of a movie file or image folder, one at a time (:func:`open_camera`)."""
+    with open_camera(path) as reader:
+        yield from reader
 
 
 # --------------------------------------------------------------------------------------------
