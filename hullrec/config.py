@@ -47,9 +47,10 @@ class ReconstructionConfig:
         Sampled frames used to locate the wing hinges.
     hinge_sweep_deg : float
         Step of the rotation sweep while scoring candidate hinges.
-    continuity_weight : float
-        When two wing rotations fit the silhouettes, the series is chosen for smoothness:
-        radians of jump worth one unit of fit score.
+    continuity_weight, jump_weight, curvature_weight : float
+        When two wing rotations fit the silhouettes, the series is chosen for smoothness
+        (:func:`hullrec.track.choose_by_continuity`): path cost (radians) worth one unit of
+        fit score, and the weights of the series' first and second differences.
     leading_edge_weight : float
         Cost (radians of jump) of a wing rotation whose leading edge trails the stroke in
         mid-stroke (0 turns this prior off, e.g. for backward-flapping insects).
@@ -80,14 +81,16 @@ class ReconstructionConfig:
     leading_edge_fraction: float = 0.4
     hinge_frames: int = 32
     hinge_sweep_deg: float = 10.0
-    continuity_weight: float = 20.0
+    continuity_weight: float = 10.0
+    jump_weight: float = 0.3
+    curvature_weight: float = 2.0
     leading_edge_weight: float = 1.0
     hampel_window: int = 7
     hampel_sigmas: float = 4.0
     max_gap_frames: int = 8
     body_cutoff_hz: float = 400.0
     roll_cutoff_hz: float = 200.0
-    wing_window_ms: float = 1.0
+    wing_window_ms: float = 0.7
     wing_polyorder: int = 2
 
     def __post_init__(self):

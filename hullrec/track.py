@@ -297,7 +297,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         cand = np.column_stack(etas)
         score = np.column_stack([w["score"], w["alt_score"]])
         prior = leading_edge_prior(cand, np.where(ok, phi, np.nan), cfg.leading_edge_weight)
-        pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight, prior=prior)
+        pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight, prior=prior,
+                                    jump=cfg.jump_weight, curvature=cfg.curvature_weight)
         eta = np.take_along_axis(cand, pick[:, None], 1)[:, 0]
         wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
         wing[side]["ok"] = ok
@@ -377,8 +378,15 @@ def leading_edge_prior(eta: np.ndarray, phi: np.ndarray, weight: float) -> np.nd
 
 
 def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
-                         weight: float = 20.0, prior: np.ndarray | None = None) -> np.ndarray:
+                         weight: float = 10.0, prior: np.ndarray | None = None, *,
+                         jump: float = 0.3, curvature: float = 2.0) -> np.ndarray:
     """Pick one candidate per frame so that the series is smooth and fits well (Viterbi).
+
+    The cost of a path is the sum over frames of ``weight × (best score − its score)``, the
+    ``prior``, ``jump × |Δx|`` and ``curvature × |Δ²x|``. The second difference is what tells
+    a true rotation from its mirror image: both may be smooth, but the mirror bends where the
+    views' symmetry axis moves. Solved exactly by dynamic programming over pairs of
+    consecutive choices (``k²`` states).
 
     Parameters
     ----------
@@ -387,16 +395,18 @@ def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
     scores : numpy.ndarray, shape (n, k)
         Their fit scores (higher is better; NaN = not scored).
     weight : float
-        Radians of jump worth one unit of score.
+        Radians of path cost worth one unit of score.
     prior : numpy.ndarray, shape (n, k), optional
         Further cost of each candidate (radians).
+    jump, curvature : float
+        Weights of the first and second differences (per radian).
 
     Returns
     -------
     numpy.ndarray of int, shape (n,)
         Index of the chosen candidate (0 where a frame has none).
     """
-    n, k = candidates.shape
+    n = len(candidates)
     choice = np.zeros(n, int)
     have = np.isfinite(candidates)
     sc = np.where(np.isfinite(scores), scores, 0.0)
@@ -404,18 +414,32 @@ def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
     node = np.where(have, weight * (best - sc), np.inf)
     if prior is not None:
         node = node + np.where(have, prior, 0.0)
+
+    def step(a, b):  # |a_i - b_j| as (k, k), inf where either is absent
+        d = np.abs(a[:, None] - b[None, :])
+        return np.where(np.isfinite(d), d, np.inf)
+
     for start, stop in _runs(have.any(1), 0):
-        cost = node[start].copy()
-        back = np.zeros((stop - start, k), int)
-        for t in range(start + 1, stop):
-            jump = np.abs(candidates[t][:, None] - candidates[t - 1][None, :])
-            total = cost[None, :] + np.where(np.isfinite(jump), jump, np.inf)
-            back[t - start] = np.argmin(total, axis=1)
-            cost = total[np.arange(k), back[t - start]] + node[t]
-        j = int(np.argmin(cost))
-        for t in range(stop - 1, start - 1, -1):
-            choice[t] = j
-            j = int(back[t - start][j])
+        c, nd = candidates[start:stop], node[start:stop]
+        if stop - start == 1:
+            choice[start] = int(np.argmin(nd[0]))
+            continue
+        # cost[i, j]: best path ending with choice i now and j one frame before
+        cost = nd[1][:, None] + nd[0][None, :] + jump * step(c[1], c[0])
+        backs = []
+        for t in range(2, stop - start):
+            bend = np.abs(c[t][:, None, None] - 2 * c[t - 1][None, :, None]
+                          + c[t - 2][None, None, :])
+            total = cost[None, :, :] + curvature * np.where(np.isfinite(bend), bend, np.inf)
+            back = np.argmin(total, axis=2)                      # (i, j) -> best l
+            cost = (np.take_along_axis(total, back[..., None], 2)[..., 0]
+                    + jump * step(c[t], c[t - 1]) + nd[t][:, None])
+            backs.append(back)
+        i, j = np.unravel_index(int(np.argmin(cost)), cost.shape)
+        path = [int(i), int(j)]
+        for back in reversed(backs):
+            path.append(int(back[path[-2], path[-1]]))
+        choice[start:stop] = path[::-1]
     return choice
 
 

@@ -2,9 +2,17 @@
 
 For a fixed delay the model is linear in the gains, so the global least-squares minimum over
 a dense ΔT grid is exact: ordinary least squares at every ΔT, then the best ΔT. Confidence
-intervals are χ²-based (Δχ² = 1 with σ² from the best fit's residuals): for each ΔT the
-gains' χ² is a quadratic, and a parameter's interval is the range of values it takes inside
-the χ²_min + 1 region over all ΔT.
+intervals are χ²-based, with σ the larger of the best fit's residual SD and the stated
+measurement uncertainty of Δφ_front (``phi_front_sd_deg``; a fit to a handful of wingbeats
+can leave residuals far below the real uncertainty, and intervals from them alone are too
+narrow to hold the truth): for each ΔT the gains' χ² is a
+quadratic, and a parameter's interval is the range of values it takes inside the
+χ²_min + Δχ² region over all ΔT, Δχ² the ``level`` quantile of χ² with one degree of freedom
+(3.84 for the default 95 %; 1 gives the 68 % "1σ" intervals).
+
+The inputs are the body's pitch deflection and rate as the controller sees them: the caller
+passes one-wingbeat means (:func:`pipeline.analysis.summary.window_mean`), so that the fit
+is not driven by the in-stroke oscillation of the body.
 """
 
 from __future__ import annotations
@@ -12,6 +20,7 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
+from scipy import stats
 
 __all__ = ["ControllerFit", "fit_controller"]
 
@@ -20,8 +29,8 @@ __all__ = ["ControllerFit", "fit_controller"]
 class ControllerFit:
     """A fitted controller (gains: K_i dimensionless, deg per deg; K_p in ms).
 
-    ``*_ci`` are ``(low, high)``; ``rms_deg`` the RMS residual of Δφ_front; ``kind`` one of
-    ``pi``, ``p``, ``i``.
+    ``*_ci`` are ``(low, high)`` at confidence ``ci_level``; ``rms_deg`` the RMS residual of
+    Δφ_front; ``kind`` one of ``pi``, ``p``, ``i``.
     """
 
     kind: str
@@ -33,6 +42,7 @@ class ControllerFit:
     delta_T_ms_ci: tuple[float, float]
     rms_deg: float
     n_beats: int
+    ci_level: float = 0.95
 
     def to_dict(self) -> dict:
         return {k: (list(v) if isinstance(v, tuple) else v) for k, v in asdict(self).items()}
@@ -40,7 +50,8 @@ class ControllerFit:
 
 def fit_controller(beat_t_ms: np.ndarray, delta_phi_front_deg: np.ndarray, t_ms: np.ndarray,
                    delta_pitch_deg: np.ndarray, pitch_rate_deg_s: np.ndarray, *,
-                   kind: str = "pi", delays_ms: np.ndarray | None = None) -> ControllerFit:
+                   kind: str = "pi", delays_ms: np.ndarray | None = None,
+                   level: float = 0.95, phi_front_sd_deg: float = 1.0) -> ControllerFit:
     """Fit the controller to the wingbeats (see the module notes).
 
     Parameters
@@ -52,13 +63,20 @@ def fit_controller(beat_t_ms: np.ndarray, delta_phi_front_deg: np.ndarray, t_ms:
     kind : {"pi", "p", "i"}
     delays_ms : numpy.ndarray, optional
         ΔT grid; default 0 to 20 ms every 0.05 ms.
+    level : float
+        Confidence level of the intervals.
+    phi_front_sd_deg : float
+        Measurement uncertainty (SD, deg) of each wingbeat's Δφ_front, a floor for σ. The
+        default, 1°, is the per-beat φ_front error of our reconstruction on simulated movies
+        (0.6-1.0° RMS); 0 uses the residuals alone.
 
     Raises
     ------
     ValueError
         Fewer beats than parameters + 2.
     """
-    delays = np.arange(0.0, 20.0 + 1e-9, 0.05) if delays_ms is None else np.asarray(delays_ms)
+    delays = np.arange(0.0, 20.0 + 1e-9, 0.05) if delays_ms is None else \
+        np.asarray(delays_ms, float)
     y = np.asarray(delta_phi_front_deg, float)
     tb = np.asarray(beat_t_ms, float)
     ok = np.isfinite(y) & np.isfinite(tb)
@@ -90,15 +108,16 @@ def fit_controller(beat_t_ms: np.ndarray, delta_phi_front_deg: np.ndarray, t_ms:
     ssr_min, coef, _, n = res[best]
     if coef is None:
         raise ValueError("no delay leaves enough wingbeats to fit the controller")
-    sigma2 = max(ssr_min / max(n - n_par, 1), 1e-12)
+    sigma2 = max(ssr_min / max(n - n_par, 1), phi_front_sd_deg**2, 1e-12)
     chi_min = ssr_min / sigma2
+    dchi2 = float(stats.chi2.ppf(level, 1))
     lo = np.full(len(cols), np.inf)
     hi = np.full(len(cols), -np.inf)
     d_in = []
     for d, (s, c, cov, _) in zip(delays, res, strict=True):
         if c is None:
             continue
-        room = chi_min + 1.0 - s / sigma2
+        room = chi_min + dchi2 - s / sigma2
         if room < 0:
             continue
         d_in.append(d)
@@ -107,6 +126,17 @@ def fit_controller(beat_t_ms: np.ndarray, delta_phi_front_deg: np.ndarray, t_ms:
         hi = np.maximum(hi, c + half)
     gains = dict(zip(cols, coef, strict=True))
     ci = {c: (float(lo[k]), float(hi[k])) for k, c in enumerate(cols)}
+    # the delay's interval ends where the χ² profile crosses the threshold, between grid points
+    prof = ssr / sigma2 - (chi_min + dchi2)  # <= 0 inside
+
+    def edge(i, j):  # crossing between inside grid point i and its neighbour j
+        if j < 0 or j >= len(delays) or not np.isfinite(prof[j]):
+            return float(delays[i])
+        return float(delays[i] + (delays[j] - delays[i]) * prof[i] / (prof[i] - prof[j]))
+
+    i_lo = delays.tolist().index(min(d_in))
+    i_hi = delays.tolist().index(max(d_in))
+    dt_ci = (edge(i_lo, i_lo - 1), edge(i_hi, i_hi + 1))
     nan2 = (float("nan"), float("nan"))
     return ControllerFit(
         kind=kind,
@@ -115,7 +145,8 @@ def fit_controller(beat_t_ms: np.ndarray, delta_phi_front_deg: np.ndarray, t_ms:
         delta_T_ms=float(delays[best]),
         K_i_ci=ci.get(0, nan2),
         K_p_ms_ci=ci.get(1, nan2),
-        delta_T_ms_ci=(float(min(d_in)), float(max(d_in))),
+        delta_T_ms_ci=dt_ci,
         rms_deg=float(np.sqrt(ssr_min / n)),
         n_beats=int(n),
+        ci_level=float(level),
     )

@@ -23,6 +23,7 @@ MIN_DEFLECTION_DEG = 5.0
 
 def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
                   morphology: Morphology | None = None, fit_window_ms: float = 80.0,
+                  phi_front_sd_deg: float = 1.0,
                   name: str = "kinematics") -> tuple[pd.DataFrame, dict]:
     """Wingbeats, torque, timing and controller fit of one kinematics table.
 
@@ -35,6 +36,9 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     fps, onset_frame :
     fit_window_ms : float
         Wingbeats from 10 ms before to this long after the onset enter the controller fit.
+    phi_front_sd_deg : float
+        Measurement uncertainty of Δφ_front per wingbeat, for the confidence intervals
+        (:func:`pipeline.analysis.control.fit_controller`).
     name : str
         For messages.
 
@@ -117,14 +121,54 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
         summary["latency_ms"] = summary["correction_time_ms"] = None
         return wb, summary
     use = (beats.t_ms >= -10.0) & (beats.t_ms <= fit_window_ms)
-    dtheta = pitch - timing.pitch_ref_deg
+    # the controller sees the body's motion through one-wingbeat means (not the in-stroke
+    # oscillation): the mean deflection and the mean rate over a beat centred on each time
+    period = float(np.median(np.diff(beats.t_ms)))
+    dtheta = window_mean(t, pitch, period) - timing.pitch_ref_deg
+    mean_rate = window_rate(t, pitch, period)
+    summary["wingbeat_period_ms"] = period
     for key, kind in (("controller", "pi"), ("controller_p", "p"), ("controller_i", "i")):
         try:
-            fit = fit_controller(beats.t_ms[use], dphi[use], t, dtheta, rate, kind=kind)
+            fit = fit_controller(beats.t_ms[use], dphi[use], t, dtheta, mean_rate, kind=kind,
+                                 phi_front_sd_deg=phi_front_sd_deg)
             summary[key] = fit.to_dict()
         except ValueError as exc:
             summary["controller_reason"] = str(exc)
     return wb, summary
+
+
+def _finite_run(t, x):
+    fin = np.isfinite(x)
+    return t[fin], x[fin]
+
+
+def window_mean(t_ms: np.ndarray, x: np.ndarray, width_ms: float) -> np.ndarray:
+    """Mean of ``x`` over a window of ``width_ms`` centred on each time (NaN near the ends).
+
+    Trapezoidal integral of the finite samples; ``t_ms`` increasing, shape (n,).
+    """
+    tf, xf = _finite_run(np.asarray(t_ms, float), np.asarray(x, float))
+    out = np.full(len(t_ms), np.nan)
+    if len(tf) < 2:
+        return out
+    c = np.concatenate([[0.0], np.cumsum(0.5 * (xf[1:] + xf[:-1]) * np.diff(tf))])
+    lo, hi = np.asarray(t_ms) - width_ms / 2, np.asarray(t_ms) + width_ms / 2
+    inside = (lo >= tf[0]) & (hi <= tf[-1])
+    out[inside] = (np.interp(hi[inside], tf, c) - np.interp(lo[inside], tf, c)) / width_ms
+    return out
+
+
+def window_rate(t_ms: np.ndarray, x: np.ndarray, width_ms: float) -> np.ndarray:
+    """Mean rate of ``x`` (per second) over a window of ``width_ms`` centred on each time."""
+    tf, xf = _finite_run(np.asarray(t_ms, float), np.asarray(x, float))
+    out = np.full(len(t_ms), np.nan)
+    if len(tf) < 2:
+        return out
+    lo, hi = np.asarray(t_ms) - width_ms / 2, np.asarray(t_ms) + width_ms / 2
+    inside = (lo >= tf[0]) & (hi <= tf[-1])
+    out[inside] = (np.interp(hi[inside], tf, xf) - np.interp(lo[inside], tf, xf)) \
+        / (width_ms * 1e-3)
+    return out
 
 
 def _jsonable(x):

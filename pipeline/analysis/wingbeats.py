@@ -21,7 +21,10 @@ class Wingbeats:
     t_ms : numpy.ndarray, shape (n,)
         Time of the beat's front flip (ms, 0 = onset).
     phi_front, phi_back : dict of str to numpy.ndarray, shape (n,)
-        ``left``, ``right``, ``mean`` (deg): minimum and maximum stroke angle of the beat.
+        ``left``, ``right``, ``mean`` (deg): the stroke angle at the beat's front flip (the
+        minimum within a quarter period of it; not the minimum over the whole beat, which
+        would take the descent into the next flip when φ_front is falling) and the maximum
+        between the two flips.
     """
 
     start: np.ndarray
@@ -57,14 +60,16 @@ def find_wingbeats(t_ms: np.ndarray, left_deg: np.ndarray, right_deg: np.ndarray
     flips, _ = find_peaks(-filled, distance=max(1, int(0.5 * period)),
                           prominence=20.0)
     start, stop = flips[:-1], flips[1:]
+    quarter = max(1, round(0.25 * float(np.median(np.diff(flips))))) if len(flips) > 1 else 1
     front, back = {}, {}
     for key, s in (("left", left_deg), ("right", right_deg), ("mean", stroke)):
         s = np.asarray(s, float)
         f, b = np.full(len(start), np.nan), np.full(len(start), np.nan)
         for k, (a, z) in enumerate(zip(start, stop, strict=True)):
-            seg = s[max(0, a - 2):z]  # the flip itself belongs to this beat
-            if np.isfinite(seg).mean() >= 0.8:
-                f[k], b[k] = np.nanmin(seg), np.nanmax(seg)
+            seg = s[a:z]
+            near = s[max(0, a - quarter):a + quarter + 1]
+            if np.isfinite(seg).mean() >= 0.8 and np.isfinite(near).mean() >= 0.8:
+                f[k], b[k] = np.nanmin(near), np.nanmax(seg)
         front[key], back[key] = f, b
     return Wingbeats(start=start, stop=stop, t_ms=np.asarray(t_ms, float)[start],
                      phi_front=front, phi_back=back)

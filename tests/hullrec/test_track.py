@@ -52,6 +52,21 @@ def test_continuity_picks_the_smooth_series():
     np.testing.assert_allclose(chosen, truth)
 
 
+def test_continuity_rejects_a_mirror_that_bends():
+    # both continuations change by the same amount per frame, so only the second difference
+    # (the bend of the mirror at frame 20) tells them apart; the mirror scores a hair better
+    t = np.arange(40)
+    truth = 1.0 + 0.1 * t
+    mirror = np.where(t < 20, truth, 1.0 + 0.1 * (40 - t))
+    cand = np.column_stack([mirror, truth])
+    scores = np.column_stack([np.full(40, 0.801), np.full(40, 0.8)])
+    pick = choose_by_continuity(cand, scores)
+    np.testing.assert_allclose(cand[np.arange(40), pick], truth)
+    # without the curvature term the better-scored mirror wins
+    flat = choose_by_continuity(cand, scores, curvature=0.0)
+    assert np.all(flat[20:] == 0)
+
+
 def _parts(n, rng):
     """Synthetic per-frame parts of a fly flapping symmetric wings at a known attitude."""
     t = np.arange(n) / 8000

@@ -9,9 +9,14 @@ import pytest
 from click.testing import CliRunner
 
 from pipeline.analysis import analyze_table, fit_controller, perturbation_timing
+from pipeline.analysis.summary import window_mean, window_rate
 from pipeline.analysis.torque import quasi_steady_torque
+from pipeline.analysis.wingbeats import find_wingbeats
 from pipeline.cli import cli
 from pipeline.errors import InputError
+from pipeline.sim.dynamics import Controller
+from pipeline.sim.generate import GenerateOptions, generate_movie
+from pipeline.validation import compare_fit
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "pitch-up"
 
@@ -50,6 +55,43 @@ def test_controller_fit_is_exact_on_exact_data(rng):
         fit_controller(tb[:3], dphi[:3], t, dtheta, rate)
 
 
+def test_wingbeat_means_of_a_known_signal():
+    t = np.arange(-20, 20, 0.125)
+    x = 3.0 + 2.0 * t + 5.0 * np.sin(2 * np.pi * t / 4.0)  # the oscillation averages out
+    m, r = window_mean(t, x, 4.0), window_rate(t, x, 4.0)
+    inside = np.abs(t) <= 17.9
+    np.testing.assert_allclose(m[inside], (3.0 + 2.0 * t)[inside], atol=2e-3)
+    np.testing.assert_allclose(r[inside], 2000.0, rtol=1e-9, atol=1e-6)
+    assert np.isnan(m[0]) and np.isnan(r[-1])
+
+
+def test_front_stroke_angle_is_read_at_its_flip():
+    # φ_front falls by 2° per beat: the minimum over a whole beat would be the next flip's
+    # approach (lower than this flip); the value at the flip is what the controller set
+    fps, f = 8000.0, 250.0
+    t = np.arange(0, 40, 1000 / fps)
+    front = 30.0 - 0.5 * t
+    g = np.cos(2 * np.pi * f * t / 1000)  # +1 at the front flips (t = 0, 4, 8... ms)
+    stroke = front + (170.0 - front) * (1 - g) / 2
+    beats = find_wingbeats(t, stroke, stroke)
+    np.testing.assert_allclose(beats.phi_front["mean"], 30.0 - 0.5 * beats.t_ms, atol=0.05)
+    np.testing.assert_allclose(beats.phi_back["mean"], 170.0, atol=0.05)
+
+
+def test_closed_loop_on_truth_with_other_gains(tmp_path):
+    # a fly with gains far from the paper's means; only its truth.csv is used (tiny images)
+    ctrl = Controller(k_i=0.5, k_p_ms=10.0, delay_ms=4.0)
+    movie = generate_movie(tmp_path / "m", GenerateOptions(
+        scenario="pitch-down", controller=ctrl, seed=5, image_size=(48, 48), mm_per_px=0.3),
+        progress=False)
+    _, s = analyze_table(pd.read_csv(movie / "truth.csv"), 8000.0,
+                         json.loads((movie / "truth.json").read_text())["onset_frame"])
+    cmp = compare_fit(s["controller"], {"K_i": 0.5, "K_p_ms": 10.0, "delta_T_ms": 4.0})
+    assert abs(cmp["error"]["K_i"]) <= 0.05 and abs(cmp["error"]["K_p_ms"]) <= 0.5
+    assert abs(cmp["error"]["delta_T_ms"]) <= 0.5
+    assert all(cmp["covered"].values())
+
+
 def test_timing_on_a_known_response():
     t = np.arange(-10, 100, 0.125)
     pitch = 45 + 30 * np.where(t > 0, (t / 15) * np.exp(1 - t / 15), 0.0)
@@ -73,9 +115,13 @@ def test_sample_truth_analysis(truth):
     assert 5 <= s["latency_ms"] <= 15
     assert 30 <= s["correction_time_ms"] <= 50
     c = s["controller"]
-    # the simulated fly: K_i 0.3, K_p 7 ms, ΔT 6 ms (the paper's population spread)
-    assert abs(c["K_i"] - 0.3) <= 0.15 and abs(c["K_p_ms"] - 7) <= 2.1
-    assert abs(c["delta_T_ms"] - 6) <= 1.7
+    # the simulated fly: K_i 0.3, K_p 7 ms, ΔT 6 ms; exact kinematics recover them far
+    # inside the paper's population spread (0.15, 2.1 ms, 1.7 ms), within their intervals
+    true = {"K_i": 0.3, "K_p_ms": 7.0, "delta_T_ms": 6.0}
+    cmp = compare_fit(c, true)
+    assert abs(cmp["error"]["K_i"]) <= 0.05 and abs(cmp["error"]["K_p_ms"]) <= 0.5
+    assert abs(cmp["error"]["delta_T_ms"]) <= 0.5
+    assert all(cmp["covered"].values())
 
 
 def test_no_perturbation_gives_no_controller(truth):
