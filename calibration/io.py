@@ -25,6 +25,7 @@ from .model import Calibration, Camera
 __all__ = [
     "HEDRICK",
     "DigitizedPoints",
+    "atomic_write_bytes",
     "atomic_write_text",
     "read_calibration",
     "read_dltdv_points",
@@ -41,8 +42,8 @@ FORMAT = "hullrec-calibration"
 VERSION = 1
 
 
-def atomic_write_text(path: str | os.PathLike, text: str) -> None:
-    """Write a text file atomically: a temporary file in the same folder, then a rename.
+def atomic_write_bytes(path: str | os.PathLike, data: bytes) -> None:
+    """Write a file atomically: a temporary file in the same folder, then a rename.
 
     A run killed midway leaves the old file (or none), never a half-written one.
     """
@@ -50,13 +51,18 @@ def atomic_write_text(path: str | os.PathLike, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
         os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes the file private; use the usual mode
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def atomic_write_text(path: str | os.PathLike, text: str) -> None:
+    """:func:`atomic_write_bytes` of UTF-8 text with ``\\n`` line ends."""
+    atomic_write_bytes(path, text.encode("utf-8"))
 
 
 def read_toml(path: str | os.PathLike, error=CalibrationError, what: str = "file") -> dict:

@@ -23,6 +23,9 @@ __all__ = ["MovieOutcome", "find_movies", "process_all", "process_one"]
 
 log = logging.getLogger(__name__)
 
+#: How long ``--scheduler`` waits for the Dask scheduler to answer.
+CONNECT_TIMEOUT = "20s"
+
 
 def find_movies(paths) -> list[Path]:
     """Movie directories among ``paths`` and below them (sorted, without duplicates).
@@ -104,19 +107,25 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
 
 def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
                 calibration=None, overwrite: bool = False, progress: bool = False,
-                export_hull: bool = False, workers: int = 1) -> list[MovieOutcome]:
+                export_hull: bool = False, workers: int = 1,
+                scheduler: str | None = None) -> list[MovieOutcome]:
     """Process every movie under ``paths`` into ``out_root``; never stops at a failure.
 
     Movies whose outputs are complete and made from the same inputs and settings (a hash in
     ``reconstruction.json``) are skipped, so an interrupted batch resumes where it stopped.
-    With ``workers`` > 1 the movies run in a process pool (one thread each). The outcomes
-    are also written to ``OUT/batch_summary.csv``.
+    With ``workers`` > 1 the movies run in a process pool (one thread each); with
+    ``scheduler`` (a Dask distributed scheduler's address, e.g. ``tcp://host:8786``) on that
+    cluster's workers, which must see the movies and ``out_root`` at the same paths. The outcomes
+    are also written to ``OUT/batch_summary.csv``, and the results of every analysed movie
+    under ``out_root`` to ``OUT/experiment_summary.csv`` and ``.png``.
     """
     out_root = Path(out_root)
     movies = find_movies(paths)
     kw = dict(config=config, calibration=calibration, overwrite=overwrite,
               export_hull=export_hull)
-    if workers <= 1 or len(movies) == 1:
+    if scheduler is not None:
+        outcomes = _on_cluster(scheduler, movies, out_root, progress, kw)
+    elif workers <= 1 or len(movies) == 1:
         outcomes = [process_one(m, out_root, progress=progress, **kw) for m in movies]
     else:
         import multiprocessing
@@ -132,7 +141,43 @@ def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
             outcomes = [f.result() for f in tqdm(futures, desc="movies", unit="movie",
                                                   disable=None if progress else True)]
     _write_summary(out_root, outcomes)
+    _experiment_report(out_root)
     return outcomes
+
+
+def _cluster_worker(movie: Path, out_root: Path, kw: dict) -> MovieOutcome:
+    _limit_threads()
+    return process_one(movie, out_root, **kw)
+
+
+def _on_cluster(address: str, movies: list[Path], out_root: Path, progress: bool,
+                kw: dict) -> list[MovieOutcome]:
+    """Each movie as one task on the Dask cluster at ``address``; outcomes in movie order."""
+    try:
+        from distributed import Client
+    except ImportError:
+        raise InputError("--scheduler needs Dask: pip install 'hullrec[cluster]'") from None
+    from tqdm import tqdm
+
+    try:
+        client = Client(address, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as exc:
+        raise InputError(f"{address}: cannot reach the Dask scheduler ({exc})") from None
+    with client:
+        futures = client.map(_cluster_worker, movies, out_root=out_root.resolve(), kw=kw,
+                             pure=False)
+        return [f.result() for f in tqdm(futures, desc="movies", unit="movie",
+                                         disable=None if progress else True)]
+
+
+def _experiment_report(out_root: Path) -> None:
+    from .report import write_experiment_report
+
+    try:
+        write_experiment_report(out_root)
+    except Exception as exc:  # the figures must never cost the batch its results
+        log.error("%s: experiment summary not written (%s: %s)", out_root,
+                  type(exc).__name__, exc)
 
 
 def _write_summary(out_root: Path, outcomes: list[MovieOutcome]) -> None:

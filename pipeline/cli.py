@@ -333,10 +333,13 @@ def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pu
               help="Redo movies whose outputs are complete and current.")
 @click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
               help="Movies processed in parallel (one process each).")
+@click.option("--scheduler", default=None, metavar="ADDRESS",
+              help="Run the movies on this Dask distributed scheduler (e.g. "
+                   "tcp://host:8786); its workers must see the same paths.")
 @click.option("--export-hull", is_flag=True,
               help="Also save the voxel hull of every frame (OUT/MOVIE/hull/*.npz).")
 @user_errors
-def process(paths, out, calibration, config_path, overwrite, workers, export_hull):
+def process(paths, out, calibration, config_path, overwrite, workers, scheduler, export_hull):
     """Reconstruct 12-DOF kinematics from movie directories (or folders of them)."""
     from .batch import process_all
     from .config import read_config
@@ -344,7 +347,7 @@ def process(paths, out, calibration, config_path, overwrite, workers, export_hul
     cfg = read_config(config_path)
     outcomes = process_all(paths, out, config=cfg, calibration=calibration,
                            overwrite=overwrite, progress=True, export_hull=export_hull,
-                           workers=workers)
+                           workers=workers, scheduler=scheduler)
     width = max(len(o.movie.name) for o in outcomes)
     for o in outcomes:
         click.echo(f"{o.movie.name:{width}s}  {o.status:7s}  {o.message}")
@@ -385,6 +388,30 @@ def analyze(kinematics, fps, onset_frame, out):
                    f"{c['delta_T_ms']:.1f} ms [{c['delta_T_ms_ci'][0]:.1f}, "
                    f"{c['delta_T_ms_ci'][1]:.1f}], RMS {c['rms_deg']:.1f}°")
     click.echo(f"wrote {out}/wingbeats.csv and {out}/summary.json")
+
+
+@cli.command()
+@click.argument("path", type=click.Path(exists=True, file_okay=False))
+@user_errors
+def report(path):
+    """Figures of results: OUT/MOVIE/report.png, or for an output folder of many movies every
+    movie's report and OUT/experiment_summary.csv and .png."""
+    from pathlib import Path
+
+    from .report import write_experiment_report, write_movie_report
+
+    path = Path(path)
+    if (path / "kinematics.csv").exists():
+        click.echo(f"wrote {write_movie_report(path)}")
+        return
+    movies = sorted(p.parent for p in path.glob("*/summary.json"))
+    if not movies:
+        raise InputError(f"{path}: neither a movie's output folder (kinematics.csv, "
+                         "summary.json) nor a folder of them")
+    for m in movies:
+        click.echo(f"wrote {write_movie_report(m)}")
+    csv, png = write_experiment_report(path)
+    click.echo(f"wrote {csv} and {png}")
 
 
 def main() -> None:

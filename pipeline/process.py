@@ -1,10 +1,13 @@
-"""``hullrec process`` on one movie: stream frames → 12-DOF kinematics → ``kinematics.csv``.
+"""``hullrec process`` on one movie: stream frames → 12-DOF kinematics → analysis → report.
 
 Writes ``OUT/MOVIE/kinematics.csv`` (CONVENTIONS.md columns, then extra columns: per-part
-quality, voxel counts and the frame status) and ``OUT/MOVIE/reconstruction.json`` (settings,
-segmentation levels, hinges, spans, filled and missing frames, timings). Both are written
-only when the whole movie succeeded, each atomically, so a failure never replaces a good
-result with a partial one. With ``hull_dir`` the voxel hulls are also saved (one compressed
+quality, voxel counts and the frame status), the analysis (``wingbeats.csv``,
+``summary.json``, with the perturbation onset from ``movie.toml``), ``report.png``, and last
+``OUT/MOVIE/reconstruction.json`` (settings, segmentation levels, hinges, spans, filled and
+missing frames, timings, and the input hash that marks the outputs complete). All are
+written only when the whole movie succeeded, each atomically, so a failure never replaces a
+good result with a partial one. A movie whose kinematics cannot be analysed (too few
+wingbeats, say) keeps its kinematics; its ``summary.json`` gives the reason. With ``hull_dir`` the voxel hulls are also saved (one compressed
 ``.npz`` of voxel centres and part labels per frame) for viewing.
 """
 
@@ -156,6 +159,32 @@ def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
                             np.column_stack(kin.wings["right"]), extra)
 
 
+def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float) -> None:
+    """Analysis and report of a movie's fresh kinematics (failures leave a reason)."""
+    import pandas as pd
+
+    from .analysis.summary import analyze_table, write_analysis
+    from .report import write_movie_report
+
+    base = {"kinematics": str(out / "kinematics.csv"), "fps": fps, "onset_frame": onset,
+            "pulse_ms": pulse_ms}
+    try:
+        wb, summary = analyze_table(table, fps, onset, name=str(out / "kinematics.csv"))
+    except InputError as exc:
+        log.warning("%s", exc)
+        wb = pd.DataFrame(columns=["beat", "t_ms", "phi_front_deg", "phi_back_deg",
+                                   "delta_phi_front_deg", "body_pitch_deg",
+                                   "body_pitch_rate_deg_s", "pitch_torque_nNm"])
+        summary = {"latency_ms": None, "correction_time_ms": None,
+                   "max_pitch_deflection_deg": None, "controller": None,
+                   "controller_reason": f"not analysed: {exc}"}
+    write_analysis(out, wb, {**base, **summary})
+    try:
+        write_movie_report(out)
+    except Exception as exc:  # a figure must never cost the movie its results
+        log.error("%s: report.png not written (%s: %s)", out, type(exc).__name__, exc)
+
+
 def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                   config: ReconstructionConfig | None = None,
                   calibration: str | os.PathLike | None = None, progress: bool = False,
@@ -208,6 +237,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
         }
     out.mkdir(parents=True, exist_ok=True)
     atomic_write_text(out / "kinematics.csv", table.to_csv(index=False, float_format="%.6g"))
+    _analyse(table, out, movie.fps, movie.info.onset_frame, movie.info.pulse_ms)
     atomic_write_text(out / "reconstruction.json", json.dumps(info, indent=2) + "\n")
     if hull_dir is not None:
         shutil.rmtree(out / "hull", ignore_errors=True)

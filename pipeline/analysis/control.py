@@ -22,7 +22,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 from scipy import stats
 
-__all__ = ["ControllerFit", "fit_controller"]
+__all__ = ["ControllerFit", "controller_response", "fit_controller"]
 
 
 @dataclass(frozen=True)
@@ -150,3 +150,30 @@ def fit_controller(beat_t_ms: np.ndarray, delta_phi_front_deg: np.ndarray, t_ms:
         n_beats=int(n),
         ci_level=float(level),
     )
+
+
+def controller_response(fit: dict, t_ms: np.ndarray, delta_pitch_deg: np.ndarray,
+                        pitch_rate_deg_s: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Δφ_front of a fitted controller over time, and its P and I parts (deg).
+
+    Parameters
+    ----------
+    fit : dict
+        A ``controller`` entry of ``summary.json`` (``K_i``, ``K_p_ms``, ``delta_T_ms``).
+    t_ms, delta_pitch_deg, pitch_rate_deg_s : numpy.ndarray, shape (n,)
+        The controller's inputs (one-wingbeat means), as given to :func:`fit_controller`.
+
+    Returns
+    -------
+    total, p_part, i_part : numpy.ndarray, shape (n,)
+        At each ``t_ms``, from the inputs at ``t_ms − ΔT`` (NaN before the data start).
+    """
+    t = np.asarray(t_ms, float)
+    fin = np.isfinite(delta_pitch_deg) & np.isfinite(pitch_rate_deg_s)
+    tt = t - fit["delta_T_ms"]
+    inside = (tt >= t[fin][0]) & (tt <= t[fin][-1]) if fin.any() else np.zeros(len(t), bool)
+    d = np.interp(tt, t[fin], np.asarray(delta_pitch_deg)[fin]) if fin.any() else tt * np.nan
+    r = np.interp(tt, t[fin], np.asarray(pitch_rate_deg_s)[fin]) if fin.any() else tt * np.nan
+    i_part = np.where(inside, fit["K_i"] * d, np.nan)
+    p_part = np.where(inside, fit["K_p_ms"] * r / 1e3, np.nan)
+    return p_part + i_part, p_part, i_part

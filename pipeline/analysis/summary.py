@@ -15,7 +15,8 @@ from .timing import perturbation_timing
 from .torque import quasi_steady_torque
 from .wingbeats import find_wingbeats
 
-__all__ = ["MIN_DEFLECTION_DEG", "analyze_file", "analyze_table"]
+__all__ = ["MIN_DEFLECTION_DEG", "analyze_file", "analyze_table", "controller_inputs",
+           "pitch_series", "window_mean", "window_rate", "write_analysis"]
 
 #: Below this wingbeat-mean pitch deflection a movie counts as unperturbed (no controller).
 MIN_DEFLECTION_DEG = 5.0
@@ -55,10 +56,7 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     missing = [c for c in KINEMATICS_COLUMNS if c != "t_ms" and c not in table.columns]
     if missing:
         raise InputError(f"{name}: missing column(s) {', '.join(missing)}")
-    t = 1000.0 * (table["frame"].to_numpy() - onset_frame) / fps
-    pitch_col = "body_pitch_continuous_deg" if "body_pitch_continuous_deg" in table else \
-        "body_pitch_deg"
-    pitch = table[pitch_col].to_numpy(float)
+    t, pitch = pitch_series(table, fps, onset_frame)
     if np.isfinite(pitch).sum() < 8:
         raise InputError(f"{name}: too few frames with a body pitch")
     fin = np.isfinite(pitch)
@@ -124,8 +122,7 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     # the controller sees the body's motion through one-wingbeat means (not the in-stroke
     # oscillation): the mean deflection and the mean rate over a beat centred on each time
     period = float(np.median(np.diff(beats.t_ms)))
-    dtheta = window_mean(t, pitch, period) - timing.pitch_ref_deg
-    mean_rate = window_rate(t, pitch, period)
+    dtheta, mean_rate = controller_inputs(t, pitch, period, timing.pitch_ref_deg)
     summary["wingbeat_period_ms"] = period
     for key, kind in (("controller", "pi"), ("controller_p", "p"), ("controller_i", "i")):
         try:
@@ -135,6 +132,24 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
         except ValueError as exc:
             summary["controller_reason"] = str(exc)
     return wb, summary
+
+
+def pitch_series(table: pd.DataFrame, fps: float, onset_frame: int):
+    """Time (ms from the onset) and body pitch (deg) of a kinematics table.
+
+    ``body_pitch_continuous_deg`` (past ±90°, as the simulator writes it) when present.
+    """
+    t = 1000.0 * (table["frame"].to_numpy() - onset_frame) / fps
+    col = "body_pitch_continuous_deg" if "body_pitch_continuous_deg" in table else \
+        "body_pitch_deg"
+    return t, table[col].to_numpy(float)
+
+
+def controller_inputs(t_ms, pitch_deg, period_ms: float, pitch_ref_deg: float):
+    """The controller's inputs: one-wingbeat means of the pitch deflection (deg) and rate
+    (deg/s), centred on each time."""
+    return (window_mean(t_ms, pitch_deg, period_ms) - pitch_ref_deg,
+            window_rate(t_ms, pitch_deg, period_ms))
 
 
 def _finite_run(t, x):
@@ -189,10 +204,7 @@ def analyze_file(path, out_dir, *, fps: float, onset_frame: int,
 
     Both files are written atomically, and only when the analysis succeeded.
     """
-    import json
     from pathlib import Path
-
-    from calibration.io import atomic_write_text
 
     path = Path(path)
     try:
@@ -203,9 +215,19 @@ def analyze_file(path, out_dir, *, fps: float, onset_frame: int,
         raise InputError(f"{path}: not a readable CSV ({exc})") from None
     wb, summary = analyze_table(table, fps, onset_frame, morphology=morphology,
                                 name=str(path))
-    summary = _jsonable({"kinematics": str(path), **summary})
+    return write_analysis(out_dir, wb, {"kinematics": str(path), **summary})
+
+
+def write_analysis(out_dir, wingbeats: pd.DataFrame, summary: dict) -> dict:
+    """Write ``wingbeats.csv`` and ``summary.json`` atomically; returns the JSON-ready summary."""
+    import json
+    from pathlib import Path
+
+    from calibration.io import atomic_write_text
+
+    summary = _jsonable(summary)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "wingbeats.csv", wb.to_csv(index=False, float_format="%.6g"))
+    atomic_write_text(out / "wingbeats.csv", wingbeats.to_csv(index=False, float_format="%.6g"))
     atomic_write_text(out / "summary.json", json.dumps(summary, indent=2) + "\n")
     return summary

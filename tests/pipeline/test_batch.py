@@ -1,6 +1,7 @@
 """Batches: movies found under experiment folders, failures isolated, resume by input hash,
 parallel workers equal to the serial run."""
 
+import json
 import os
 import shutil
 
@@ -56,14 +57,52 @@ def test_batch_isolates_failures_and_resumes(experiment, tmp_path):
     assert third["fly1"] == "skipped" and third["fly2"] == "done"
 
 
-def test_workers_give_the_serial_results(experiment, tmp_path):
-    serial = tmp_path / "serial"
+@pytest.fixture(scope="module")
+def serial(experiment, tmp_path_factory):
+    out = tmp_path_factory.mktemp("serial")
+    process_all([experiment / "day1"], out, config=FAST)
+    return out
+
+
+def _same_kinematics(a, b):
+    for name in ("fly1", "fly2"):
+        pd.testing.assert_frame_equal(pd.read_csv(a / name / "kinematics.csv"),
+                                      pd.read_csv(b / name / "kinematics.csv"))
+
+
+def test_workers_give_the_serial_results(experiment, serial, tmp_path):
     parallel = tmp_path / "parallel"
-    process_all([experiment / "day1"], serial, config=FAST)
     outcomes = process_all([experiment / "day1"], parallel, workers=2, config=FAST)
     assert [o.status for o in outcomes] == ["done", "done"]
-    for name in ("fly1", "fly2"):
-        a = pd.read_csv(serial / name / "kinematics.csv")
-        b = pd.read_csv(parallel / name / "kinematics.csv")
-        pd.testing.assert_frame_equal(a, b)
+    _same_kinematics(serial, parallel)
     assert os.path.exists(parallel / "batch_summary.csv")
+
+
+def test_batch_writes_analysis_reports_and_experiment_summary(serial):
+    for name in ("fly1", "fly2"):
+        d = serial / name
+        assert (d / "report.png").stat().st_size > 10_000
+        s = json.loads((d / "summary.json").read_text())
+        # 9 ms of movie: too few wingbeats for the analysis, which says so
+        assert s["controller"] is None and "wingbeats" in s["controller_reason"]
+    table = pd.read_csv(serial / "experiment_summary.csv")
+    assert list(table.movie) == ["fly1", "fly2", "mean", "sd"]
+    assert (serial / "experiment_summary.png").exists()
+
+
+def test_dask_cluster_gives_the_local_results(experiment, serial, tmp_path):
+    distributed = pytest.importorskip("distributed")
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        outcomes = process_all([experiment / "day1"], tmp_path / "dask", config=FAST,
+                               scheduler=cluster.scheduler_address)
+    assert [o.status for o in outcomes] == ["done", "done"]
+    _same_kinematics(serial, tmp_path / "dask")
+
+
+def test_unreachable_scheduler_is_a_clear_error(experiment, tmp_path, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr("pipeline.batch.CONNECT_TIMEOUT", "1s")
+    with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
+        process_all([experiment / "day1"], tmp_path / "x", config=FAST,
+                    scheduler="tcp://127.0.0.1:9")
