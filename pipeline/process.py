@@ -7,8 +7,9 @@ quality, voxel counts and the frame status), the analysis (``wingbeats.csv``,
 missing frames, timings, and the input hash that marks the outputs complete). All are
 written only when the whole movie succeeded, each atomically, so a failure never replaces a
 good result with a partial one. A movie whose kinematics cannot be analysed (too few
-wingbeats, say) keeps its kinematics; its ``summary.json`` gives the reason. With ``hull_dir`` the voxel hulls are also saved (one compressed
-``.npz`` of voxel centres and part labels per frame) for viewing.
+wingbeats, say) keeps its kinematics; its ``summary.json`` gives the reason. With
+``hull_dir`` the voxel hulls are also saved (one compressed ``.npz`` of voxel centres and
+part labels per frame) for viewing.
 """
 
 from __future__ import annotations

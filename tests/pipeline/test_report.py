@@ -62,5 +62,5 @@ def test_report_command(outputs, tmp_path):
 
 def test_report_of_an_unanalysed_folder(tmp_path):
     (tmp_path / "kinematics.csv").write_text("frame\n0\n")
-    with pytest.raises(InputError, match="wingbeats.csv not found"):
+    with pytest.raises(InputError, match=r"wingbeats\.csv not found"):
         write_movie_report(tmp_path)
