@@ -49,8 +49,10 @@ def find_wingbeats(t_ms: np.ndarray, left_deg: np.ndarray, right_deg: np.ndarray
     freq_hz : float
         Expected wingbeat frequency: minima closer than half a period are one flip.
     """
-    stroke = np.nanmean(np.vstack([left_deg, right_deg]), axis=0) \
-        if np.isfinite(right_deg).any() else np.asarray(left_deg, float)
+    both = np.vstack([left_deg, right_deg]).astype(float)
+    n_fin = np.isfinite(both).sum(0)
+    # the mean of the wings measured (NaN where neither is)
+    stroke = np.where(n_fin > 0, np.nansum(both, 0) / np.maximum(n_fin, 1), np.nan)
     fin = np.isfinite(stroke)
     if fin.sum() < 4:
         raise ValueError("too few frames with a stroke angle to find wingbeats")
