@@ -134,7 +134,8 @@ def input_key(movie: Movie, config: ReconstructionConfig) -> str:
 def outputs_current(out_dir: Path, key: str) -> bool:
     """Whether ``out_dir`` holds complete outputs made from inputs with this key."""
     info = out_dir / "reconstruction.json"
-    if not (out_dir / "kinematics.csv").is_file() or not info.is_file():
+    needed = ("kinematics.csv", "wingbeats.csv", "summary.json", "reconstruction.json")
+    if not all((out_dir / f).is_file() for f in needed):
         return False
     try:
         return json.loads(info.read_text()).get("input_key") == key

@@ -55,6 +55,11 @@ def test_batch_isolates_failures_and_resumes(experiment, tmp_path):
     movie_toml.write_text(movie_toml.read_text() + "\n# edited\n")
     third = {o.movie.name: o.status for o in process_all([experiment], out, config=FAST)}
     assert third["fly1"] == "skipped" and third["fly2"] == "done"
+    # ... and one whose outputs are incomplete
+    (out / "fly1" / "summary.json").unlink()
+    fourth = {o.movie.name: o.status for o in process_all([experiment], out, config=FAST)}
+    assert fourth["fly1"] == "done" and fourth["fly2"] == "skipped"
+    assert (out / "fly1" / "summary.json").exists()
 
 
 @pytest.fixture(scope="module")
