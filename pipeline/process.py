@@ -33,7 +33,7 @@ from hullrec.track import Kinematics, track
 
 from .errors import InputError
 from .moviedir import Movie, open_movie
-from .tables import kinematics_table
+from .tables import WINGBEATS_COLUMNS, kinematics_table
 
 __all__ = ["ProcessResult", "input_key", "process_movie", "reconstruct_movie"]
 
@@ -174,9 +174,7 @@ def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float) -> None:
         wb, summary = analyze_table(table, fps, onset, name=str(out / "kinematics.csv"))
     except InputError as exc:
         log.warning("%s", exc)
-        wb = pd.DataFrame(columns=["beat", "t_ms", "phi_front_deg", "phi_back_deg",
-                                   "delta_phi_front_deg", "body_pitch_deg",
-                                   "body_pitch_rate_deg_s", "pitch_torque_nNm"])
+        wb = pd.DataFrame(columns=list(WINGBEATS_COLUMNS))
         summary = {"latency_ms": None, "correction_time_ms": None,
                    "max_pitch_deflection_deg": None, "controller": None,
                    "controller_reason": f"not analysed: {exc}"}

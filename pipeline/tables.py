@@ -5,13 +5,19 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-__all__ = ["KINEMATICS_COLUMNS", "kinematics_table", "wrap_deg"]
+__all__ = ["KINEMATICS_COLUMNS", "WINGBEATS_COLUMNS", "kinematics_table", "wrap_deg"]
 
 KINEMATICS_COLUMNS = (
     "frame", "t_ms", "x_mm", "y_mm", "z_mm",
     "body_yaw_deg", "body_pitch_deg", "body_roll_deg",
     "left_stroke_deg", "left_deviation_deg", "left_pitch_deg",
     "right_stroke_deg", "right_deviation_deg", "right_pitch_deg",
+)  # fmt: skip
+
+#: The columns every ``wingbeats.csv`` starts with (CONVENTIONS.md), in this order.
+WINGBEATS_COLUMNS = (
+    "beat", "t_ms", "phi_front_deg", "phi_back_deg", "delta_phi_front_deg", "body_pitch_deg",
+    "body_pitch_rate_deg_s", "pitch_torque_nNm",
 )  # fmt: skip
 
 

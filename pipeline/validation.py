@@ -89,11 +89,6 @@ def compare_fit(fit: dict | None, true_gains: dict) -> dict:
     return {"error": err, "covered": cov}
 
 
-def _beat_means(x: np.ndarray, beats) -> np.ndarray:
-    return np.array([np.nanmean(x[a:b]) if np.isfinite(x[a:b]).any() else np.nan
-                     for a, b in zip(beats.start, beats.stop, strict=True)])
-
-
 def closed_loop(movie: str | Path, out_root: str | Path) -> ClosedLoop:
     """Reconstruct a generated movie, analyse it and its truth, and compare.
 
@@ -124,8 +119,8 @@ def closed_loop(movie: str | Path, out_root: str | Path) -> ClosedLoop:
     t = 1000.0 * (truth["frame"].to_numpy() - onset) / fps
     beats = find_wingbeats(t, truth["left_stroke_deg"].to_numpy(float),
                            truth["right_stroke_deg"].to_numpy(float))
-    tq_rec = _beat_means(quasi_steady_torque(kin, fps)[:, 1] * 1e9, beats)
-    tq_sim = _beat_means(truth["pitch_torque_nNm"].to_numpy(float), beats)
+    tq_rec = beats.means(quasi_steady_torque(kin, fps)[:, 1] * 1e9)
+    tq_sim = beats.means(truth["pitch_torque_nNm"].to_numpy(float))
     span = float(np.nanmax(tq_sim) - np.nanmin(tq_sim))
     frac = float(np.nanmax(np.abs(tq_rec - tq_sim)) / span) if span > 0 else float("nan")
     return ClosedLoop(name=movie.name, true_gains=true_gains, reconstructed=rec,

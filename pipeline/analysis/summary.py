@@ -9,7 +9,7 @@ import pandas as pd
 from hullrec.morphology import Morphology
 
 from ..errors import InputError
-from ..tables import KINEMATICS_COLUMNS
+from ..tables import KINEMATICS_COLUMNS, WINGBEATS_COLUMNS
 from .control import fit_controller
 from .timing import perturbation_timing
 from .torque import quasi_steady_torque
@@ -76,25 +76,22 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     base = np.nanmean(front[pre]) if np.isfinite(front[pre]).any() else front[0]
     dphi = front - base
 
-    def beat_mean(x):
-        return np.array([np.nanmean(x[a:b]) if np.isfinite(x[a:b]).any() else np.nan
-                         for a, b in zip(beats.start, beats.stop, strict=True)])
-
     wb = pd.DataFrame({
         "beat": np.arange(len(beats)),
         "t_ms": beats.t_ms,
         "phi_front_deg": front,
         "phi_back_deg": beats.phi_back["mean"],
         "delta_phi_front_deg": dphi,
-        "body_pitch_deg": beat_mean(pitch),
-        "body_pitch_rate_deg_s": beat_mean(rate),
-        "pitch_torque_nNm": beat_mean(torque) * 1e9,
-        "pitch_acceleration_rad_s2": beat_mean(torque) / m.pitch_inertia_kg_m2,
+        "body_pitch_deg": beats.means(pitch),
+        "body_pitch_rate_deg_s": beats.means(rate),
+        "pitch_torque_nNm": beats.means(torque) * 1e9,
+        "pitch_acceleration_rad_s2": beats.means(torque) / m.pitch_inertia_kg_m2,
         "left_phi_front_deg": beats.phi_front["left"],
         "right_phi_front_deg": beats.phi_front["right"],
         "left_phi_back_deg": beats.phi_back["left"],
         "right_phi_back_deg": beats.phi_back["right"],
     })
+    wb = wb[[*WINGBEATS_COLUMNS, *(c for c in wb.columns if c not in WINGBEATS_COLUMNS)]]
     timing = perturbation_timing(t, pitch, beats.t_ms, dphi)
     summary = {
         "fps": fps,
@@ -152,9 +149,15 @@ def controller_inputs(t_ms, pitch_deg, period_ms: float, pitch_ref_deg: float):
             window_rate(t_ms, pitch_deg, period_ms))
 
 
-def _finite_run(t, x):
+def _windows(t_ms, x, width_ms: float):
+    """Finite samples of ``x``, each time's window ends, and which windows lie inside them."""
+    t = np.asarray(t_ms, float)
+    x = np.asarray(x, float)
     fin = np.isfinite(x)
-    return t[fin], x[fin]
+    tf, xf = t[fin], x[fin]
+    lo, hi = t - width_ms / 2, t + width_ms / 2
+    inside = (lo >= tf[0]) & (hi <= tf[-1]) if len(tf) >= 2 else np.zeros(len(t), bool)
+    return tf, xf, lo[inside], hi[inside], inside
 
 
 def window_mean(t_ms: np.ndarray, x: np.ndarray, width_ms: float) -> np.ndarray:
@@ -162,27 +165,20 @@ def window_mean(t_ms: np.ndarray, x: np.ndarray, width_ms: float) -> np.ndarray:
 
     Trapezoidal integral of the finite samples; ``t_ms`` increasing, shape (n,).
     """
-    tf, xf = _finite_run(np.asarray(t_ms, float), np.asarray(x, float))
-    out = np.full(len(t_ms), np.nan)
-    if len(tf) < 2:
-        return out
-    c = np.concatenate([[0.0], np.cumsum(0.5 * (xf[1:] + xf[:-1]) * np.diff(tf))])
-    lo, hi = np.asarray(t_ms) - width_ms / 2, np.asarray(t_ms) + width_ms / 2
-    inside = (lo >= tf[0]) & (hi <= tf[-1])
-    out[inside] = (np.interp(hi[inside], tf, c) - np.interp(lo[inside], tf, c)) / width_ms
+    tf, xf, lo, hi, inside = _windows(t_ms, x, width_ms)
+    out = np.full(len(inside), np.nan)
+    if inside.any():
+        c = np.concatenate([[0.0], np.cumsum(0.5 * (xf[1:] + xf[:-1]) * np.diff(tf))])
+        out[inside] = (np.interp(hi, tf, c) - np.interp(lo, tf, c)) / width_ms
     return out
 
 
 def window_rate(t_ms: np.ndarray, x: np.ndarray, width_ms: float) -> np.ndarray:
     """Mean rate of ``x`` (per second) over a window of ``width_ms`` centred on each time."""
-    tf, xf = _finite_run(np.asarray(t_ms, float), np.asarray(x, float))
-    out = np.full(len(t_ms), np.nan)
-    if len(tf) < 2:
-        return out
-    lo, hi = np.asarray(t_ms) - width_ms / 2, np.asarray(t_ms) + width_ms / 2
-    inside = (lo >= tf[0]) & (hi <= tf[-1])
-    out[inside] = (np.interp(hi[inside], tf, xf) - np.interp(lo[inside], tf, xf)) \
-        / (width_ms * 1e-3)
+    tf, xf, lo, hi, inside = _windows(t_ms, x, width_ms)
+    out = np.full(len(inside), np.nan)
+    if inside.any():
+        out[inside] = (np.interp(hi, tf, xf) - np.interp(lo, tf, xf)) / (width_ms * 1e-3)
     return out
 
 

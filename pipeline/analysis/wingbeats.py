@@ -36,6 +36,21 @@ class Wingbeats:
     def __len__(self) -> int:
         return len(self.start)
 
+    def means(self, x: np.ndarray) -> np.ndarray:
+        """Mean of a per-frame series over each beat (NaN-aware; NaN for a beat without data).
+
+        Parameters
+        ----------
+        x : numpy.ndarray, shape (n_frames,)
+
+        Returns
+        -------
+        numpy.ndarray, shape (n_beats,)
+        """
+        x = np.asarray(x, float)
+        return np.array([np.nanmean(x[a:b]) if np.isfinite(x[a:b]).any() else np.nan
+                         for a, b in zip(self.start, self.stop, strict=True)])
+
 
 def find_wingbeats(t_ms: np.ndarray, left_deg: np.ndarray, right_deg: np.ndarray,
                    freq_hz: float = 250.0) -> Wingbeats:
