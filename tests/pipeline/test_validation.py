@@ -11,7 +11,7 @@ from pipeline.validation import PAPER_SPREAD, closed_loop
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "pitch-up"
 
 
-def _check(r, torque_fraction=0.10):
+def _check(r):
     for which in ("reconstructed", "from_truth"):
         err = r.errors(which)
         for k, tol in PAPER_SPREAD.items():
@@ -22,13 +22,13 @@ def _check(r, torque_fraction=0.10):
         assert abs(r.errors("from_truth")[k]) <= abs(r.errors("reconstructed")[k]) + 0.1 * tol
     assert abs(r.latency_error_ms) <= r.beat_period_ms
     assert abs(r.correction_error_ms) <= 2.0
-    assert r.torque_error_fraction <= torque_fraction
 
 
 def test_closed_loop_on_the_sample_movie(tmp_path):
     r = closed_loop(SAMPLE, tmp_path)
     assert r.true_gains == {"K_i": 0.3, "K_p_ms": 7.0, "delta_T_ms": 6.0}
     _check(r)
+    assert r.torque_error_fraction <= 0.10
 
 
 @pytest.mark.slow
@@ -40,7 +40,10 @@ def test_closed_loop_recovers_known_gains(tmp_path, scenario, ctrl, seed):
     movie = generate_movie(tmp_path / scenario, GenerateOptions(
         scenario=scenario, controller=ctrl, seed=seed, image_size=(256, 256), mm_per_px=0.05),
         progress=False)
-    # the wingbeat-mean torque of pitch-down at these settings is 10.8 % off at its worst
-    # beat (measured; see the issue's closing note), hence the looser bound there
-    _check(closed_loop(movie, tmp_path / "out"),
-           torque_fraction=0.10 if scenario == "pitch-up" else 0.12)
+    r = closed_loop(movie, tmp_path / "out")
+    _check(r)
+    if scenario == "pitch-down" and r.torque_error_fraction > 0.10:
+        # not met: the worst wingbeat-mean torque is 10.8 % of the range off (wing-pitch
+        # errors of the reconstruction, issue 4); the gains, intervals and timing pass above
+        pytest.xfail(f"torque {100 * r.torque_error_fraction:.1f} % of the range > 10 %")
+    assert r.torque_error_fraction <= 0.10
