@@ -31,10 +31,16 @@ class ReconstructionConfig:
     tip_fraction : float
         Farthest fraction of a wing's voxels averaged into its tip.
     min_wing_fraction : float
-        A wing with fewer voxels than this fraction of its movie median is not measured.
+        A wing with fewer voxels than this fraction of its movie median is not measured (a
+        wing the hull has all but lost).
     min_span_fraction : float
         Nor is a wing whose tip is nearer its hinge than this fraction of the median span (a
         wing seen edge-on by a camera vanishes from that silhouette, and from the hull).
+    min_wing_score : float
+        Nor is a wing whose best-fitting model (hinge to tip, turned about the span) matches
+        the silhouettes worse than this fraction of the movie's median fit score (a tip found
+        off the wing). The fit, not the voxel count, is the main test: a wing edge-on to one
+        camera is thin there and has few voxels, yet its tip and rotation are well measured.
     chord_ratio : float
         Maximum chord over span of the wing model used to fit the wing's rotation to the
         silhouettes (Drosophila: 0.7 / 2.5 mm).
@@ -74,8 +80,9 @@ class ReconstructionConfig:
     pin_open_mm: float = 0.3
     near_voxels: int = 2
     tip_fraction: float = 0.03
-    min_wing_fraction: float = 0.4
+    min_wing_fraction: float = 0.1
     min_span_fraction: float = 0.85
+    min_wing_score: float = 0.75
     chord_ratio: float = 0.28
     tip_extension: float = 1.08
     leading_edge_fraction: float = 0.4
@@ -101,7 +108,8 @@ class ReconstructionConfig:
             if f.type == "int" and v != int(v):
                 raise ValueError(f"{f.name} must be an integer, got {v!r}")
             if v < 0 or (v == 0 and f.name not in ("near_voxels", "min_wing_fraction",
-                                                   "max_gap_frames", "hampel_sigmas")):
+                                                   "min_wing_score", "max_gap_frames",
+                                                   "hampel_sigmas")):
                 raise ValueError(f"{f.name} must be positive, got {v!r}")
         if self.levels < 1 or self.levels > 8:
             raise ValueError(f"levels must be 1..8, got {self.levels}")

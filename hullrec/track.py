@@ -16,8 +16,9 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
    the span, signed so that the leading edge is dorsal (``0 < η < 180°``); wing angles by
    :func:`hullrec.angles.wing_angles`.
 5. **Cleaning**: the body position and the body frame's axes (not its Euler angles, which
-   swing by 180° near ±90° pitch) are filtered; a wing with too few voxels, or whose tip is
-   much nearer its hinge than usual, is not measured (NaN); Hampel outlier rejection; gaps up
+   swing by 180° near ±90° pitch) are filtered; a wing almost lost from the hull, whose tip
+   is much nearer its hinge than usual, or whose wing model fits the silhouettes much worse
+   than usual, is not measured (NaN); Hampel outlier rejection; gaps up
    to ``max_gap_frames`` are interpolated and flagged ``filled``; zero-phase smoothing
    (Butterworth ``sosfiltfilt`` for the body, Savitzky–Golay for the wings) on each run of
    measured frames.
@@ -285,6 +286,10 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         length = np.linalg.norm(span, axis=1)
         span_mm[side] = float(np.nanmedian(length[ok])) if ok.any() else float("nan")
         ok &= length >= cfg.min_span_fraction * span_mm[side]
+        # a tip off the wing leaves no wing model that matches the silhouettes
+        fitted = np.isfinite(w["score"]) & ok
+        if fitted.any():
+            ok &= ~(w["score"] < cfg.min_wing_score * np.median(w["score"][fitted]))
         s = _unit(span)
         etas = []
         for key in ("chord", "alt_chord"):
