@@ -303,7 +303,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         score = np.column_stack([w["score"], w["alt_score"]])
         prior = leading_edge_prior(cand, np.where(ok, phi, np.nan), cfg.leading_edge_weight)
         pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight, prior=prior,
-                                    jump=cfg.jump_weight, curvature=cfg.curvature_weight)
+                                    jump=cfg.jump_weight, curvature=cfg.curvature_weight,
+                                    max_gap=cfg.max_gap_frames)
         eta = np.take_along_axis(cand, pick[:, None], 1)[:, 0]
         wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
         wing[side]["ok"] = ok
@@ -384,14 +385,15 @@ def leading_edge_prior(eta: np.ndarray, phi: np.ndarray, weight: float) -> np.nd
 
 def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
                          weight: float = 10.0, prior: np.ndarray | None = None, *,
-                         jump: float = 0.3, curvature: float = 2.0) -> np.ndarray:
+                         jump: float = 0.3, curvature: float = 2.0,
+                         max_gap: int = 0) -> np.ndarray:
     """Pick one candidate per frame so that the series is smooth and fits well (Viterbi).
 
     The cost of a path is the sum over frames of ``weight × (best score − its score)``, the
-    ``prior``, ``jump × |Δx|`` and ``curvature × |Δ²x|``. The second difference is what tells
-    a true rotation from its mirror image: both may be smooth, but the mirror bends where the
-    views' symmetry axis moves. Solved exactly by dynamic programming over pairs of
-    consecutive choices (``k²`` states).
+    ``prior``, ``jump × |Δx|`` and ``curvature × |Δ²x|`` (the change of the per-frame rate).
+    The second difference is what tells a true rotation from its mirror image: both may be
+    smooth, but the mirror bends where the views' symmetry axis moves. Solved exactly by
+    dynamic programming over pairs of consecutive choices (``k²`` states).
 
     Parameters
     ----------
@@ -405,6 +407,9 @@ def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
         Further cost of each candidate (radians).
     jump, curvature : float
         Weights of the first and second differences (per radian).
+    max_gap : int
+        Frames without candidates up to this many are bridged (the frames on either side are
+        neighbours of the path), so that a short gap does not make the path forget its past.
 
     Returns
     -------
@@ -424,17 +429,20 @@ def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
         d = np.abs(a[:, None] - b[None, :])
         return np.where(np.isfinite(d), d, np.inf)
 
-    for start, stop in _runs(have.any(1), 0):
-        c, nd = candidates[start:stop], node[start:stop]
-        if stop - start == 1:
-            choice[start] = int(np.argmin(nd[0]))
+    for start, stop in _runs(have.any(1), max_gap):
+        rows = start + np.flatnonzero(have[start:stop].any(1))
+        c, nd = candidates[rows], node[rows]
+        if len(rows) == 1:
+            choice[rows[0]] = int(np.argmin(nd[0]))
             continue
         # cost[i, j]: best path ending with choice i now and j one frame before
         cost = nd[1][:, None] + nd[0][None, :] + jump * step(c[1], c[0])
         backs = []
-        for t in range(2, stop - start):
-            bend = np.abs(c[t][:, None, None] - 2 * c[t - 1][None, :, None]
-                          + c[t - 2][None, None, :])
+        for t in range(2, len(rows)):
+            # change of the per-frame rate (frames apart: 1, or more across a bridged gap)
+            g1, g0 = rows[t] - rows[t - 1], rows[t - 1] - rows[t - 2]
+            bend = np.abs((c[t][:, None, None] - c[t - 1][None, :, None]) / g1
+                          - (c[t - 1][None, :, None] - c[t - 2][None, None, :]) / g0)
             total = cost[None, :, :] + curvature * np.where(np.isfinite(bend), bend, np.inf)
             back = np.argmin(total, axis=2)                      # (i, j) -> best l
             cost = (np.take_along_axis(total, back[..., None], 2)[..., 0]
@@ -444,7 +452,7 @@ def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
         path = [int(i), int(j)]
         for back in reversed(backs):
             path.append(int(back[path[-2], path[-1]]))
-        choice[start:stop] = path[::-1]
+        choice[rows] = path[::-1]
     return choice
 
 

@@ -67,6 +67,22 @@ def test_continuity_rejects_a_mirror_that_bends():
     assert np.all(flat[20:] == 0)
 
 
+def test_continuity_bridges_a_short_gap():
+    # clear before a 3-frame gap, a hair in favour of the mirror after it: bridged, the path
+    # remembers where it was; without bridging it starts afresh and takes the mirror
+    t = np.arange(40)
+    truth = 0.5 + 0.03 * t
+    cand = np.column_stack([truth, np.pi - truth])
+    cand[20:23] = np.nan
+    scores = np.column_stack([np.full(40, 0.8), np.full(40, 0.801)])
+    scores[:20] = [0.9, 0.5]
+    after = np.arange(23, 40)
+    bridged = choose_by_continuity(cand, scores, max_gap=8)
+    np.testing.assert_allclose(cand[after, bridged[after]], truth[after])
+    fresh = choose_by_continuity(cand, scores, max_gap=0)
+    assert np.all(fresh[after] == 1)
+
+
 def _parts(n, rng):
     """Synthetic per-frame parts of a fly flapping symmetric wings at a known attitude."""
     t = np.arange(n) / 8000
