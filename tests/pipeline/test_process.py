@@ -100,10 +100,7 @@ def test_cli_process_and_bad_input(small_movie, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("scenario", [
-    "hover", "pitch-up", "pitch-down", "yaw-roll",
-    pytest.param("large-pitch-down", marks=pytest.mark.xfail(
-        reason="wing pitch (≈ 7° RMS) misses its 5° floor at the steep attitudes of this "
-               "scenario; the body and stroke meet theirs")),
+    "hover", "pitch-up", "pitch-down", "yaw-roll", "large-pitch-down",
 ])
 def test_scenarios_full_size(scenario, tmp_path):
     movie = tmp_path / scenario
