@@ -29,7 +29,7 @@ import numpy as np
 from scipy import ndimage
 
 from .carve import Hull
-from .segment import thin_parts
+from .segment import pin_pixels
 
 __all__ = ["FrameParts", "WingPart", "measure_parts", "silhouette_axis", "silhouette_pin"]
 
@@ -260,15 +260,9 @@ def silhouette_pin(projections: np.ndarray, silhouettes, *, margin_px: int = 3,
     """
     rows = []
     for p, sil in zip(projections, silhouettes, strict=True):
-        n, labels, stats, (r0, c0) = thin_parts(sil, margin_px)
-        if n < 2:
+        pts = pin_pixels(sil, margin_px)
+        if len(pts) < min_px:
             continue
-        j = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
-        if stats[j, cv2.CC_STAT_AREA] < min_px:
-            continue
-        x0, y0, w, h = stats[j, :4]
-        ys, xs = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == j)
-        pts = np.column_stack([xs + x0 + c0, ys + y0 + r0]).astype(float)
         m = pts.mean(0)
         q = pts - m
         ev, evec = np.linalg.eigh(q.T @ q / len(q))

@@ -21,7 +21,7 @@ Images are 2D arrays, ``(height, width)``, row 0 at the top.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import cv2
 import numpy as np
@@ -32,6 +32,7 @@ __all__ = [
     "Silhouettes",
     "estimate_background",
     "fit_segmenter",
+    "pin_pixels",
     "remove_legs",
     "segment",
     "thin_parts",
@@ -197,13 +198,16 @@ class Silhouettes:
 
     ``full``: the whole fly (body, pin, wings, legs); ``dark``: body and pin (no translucent
     wing); ``body``: the dark mask without thin parts (the pin, legs). ``roi`` ``(r0, r1, c0,
-    c1)``: the window that was segmented (the masks are 0 outside it).
+    c1)``: the window that was segmented (the masks are 0 outside it). ``pin``: pixel
+    coordinates ``(k, 2)`` (x, y) of the largest thin dark part, once :func:`remove_legs` has
+    looked (empty when there is none; None when not looked for yet).
     """
 
     full: np.ndarray
     dark: np.ndarray
     body: np.ndarray
     roi: tuple[int, int, int, int] | None = None
+    pin: np.ndarray | None = None
 
     def crop(self, name: str) -> tuple[np.ndarray, tuple[int, int]]:
         """The mask ``name`` inside the segmented window, and the window's (row, col) offset."""
@@ -267,6 +271,25 @@ def thin_parts(sil: Silhouettes, margin_px: int):
     return n, labels, stats, offset
 
 
+def pin_pixels(sil: Silhouettes, margin_px: int) -> np.ndarray:
+    """Pixel coordinates ``(k, 2)`` (x, y) of the largest thin dark part (the pin), or empty.
+
+    Taken from ``sil.pin`` when :func:`remove_legs` has found them already.
+    """
+    if sil.pin is not None:
+        return sil.pin
+    return _largest_thin_part(*thin_parts(sil, margin_px))
+
+
+def _largest_thin_part(n, labels, stats, offset) -> np.ndarray:
+    if n < 2:
+        return np.empty((0, 2))
+    j = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+    x0, y0, w, h = stats[j, :4]
+    ys, xs = np.nonzero(labels[y0:y0 + h, x0:x0 + w] == j)
+    return np.column_stack([xs + x0 + offset[1], ys + y0 + offset[0]]).astype(float)
+
+
 def remove_legs(sil: Silhouettes, margin_px: int, min_px: int = 4) -> Silhouettes:
     """Take thin dark appendages other than the pin (legs) out of the silhouettes.
 
@@ -275,21 +298,22 @@ def remove_legs(sil: Silhouettes, margin_px: int, min_px: int = 4) -> Silhouette
     Legs would otherwise join the wing voxels; they are removed, slightly dilated, from the
     full and dark silhouettes (where a leg crosses a wing the wing loses a thin slot).
     """
-    n, labels, stats, (r0, c0) = thin_parts(sil, margin_px)
+    n, labels, stats, (r0, c0) = found = thin_parts(sil, margin_px)
+    pin = _largest_thin_part(*found)
     if n <= 2:
-        return sil
+        return replace(sil, pin=pin)
     area = stats[1:, cv2.CC_STAT_AREA]
     legs = np.zeros(n, np.uint8)
     legs[1:] = area >= min_px
     legs[1 + int(np.argmax(area))] = 0  # the pin
     if not legs.any():
-        return sil
+        return replace(sil, pin=pin)
     leg = cv2.dilate(legs[labels], np.ones((3, 3), np.uint8))
     full, dark = sil.full.copy(), sil.dark.copy()
     h, w = leg.shape
     full[r0:r0 + h, c0:c0 + w] &= 1 - leg
     dark[r0:r0 + h, c0:c0 + w] &= 1 - leg
-    return Silhouettes(full, dark, sil.body, roi=sil.roi)
+    return Silhouettes(full, dark, sil.body, roi=sil.roi, pin=pin)
 
 
 def _clean(mask: np.ndarray) -> np.ndarray:

@@ -8,6 +8,7 @@ from hullrec.segment import (
     BackgroundError,
     estimate_background,
     fit_segmenter,
+    pin_pixels,
     remove_legs,
     segment,
 )
@@ -96,4 +97,8 @@ def test_legs_leave_the_silhouettes_but_the_pin_stays(rng):
     assert not out.full[85:100, 55:66].any()   # and gone after, from both masks
     assert not out.dark[85:100, 55:66].any()
     assert out.dark[22:40, 49:52].all()        # the pin is kept
+    # and its pixels are remembered for the pin direction (not found again)
+    assert len(out.pin) > 60 and np.all(np.abs(out.pin[:, 0] - 50) <= 2)
+    np.testing.assert_array_equal(pin_pixels(out, margin_px=3), out.pin)
+    np.testing.assert_array_equal(pin_pixels(s, margin_px=3), out.pin)
     np.testing.assert_array_equal(out.body, s.body)
