@@ -49,6 +49,9 @@ class ReconstructionConfig:
     tip_extension : float
         The model wing reaches this factor times the hinge-to-hull-tip distance: the hull's tip
         (the mean of its farthest voxels) falls about 8 % short of the wing's end.
+    span_shift_mm : float
+        The span's direction (hinge to tip) is refined on the silhouettes, the tip moving at
+        most this far from the hull's (0: the hull's tip is kept).
     hinge_frames : int
         Sampled frames used to locate the wing hinges.
     hinge_sweep_deg : float
@@ -86,6 +89,7 @@ class ReconstructionConfig:
     chord_ratio: float = 0.28
     tip_extension: float = 1.08
     leading_edge_fraction: float = 0.4
+    span_shift_mm: float = 0.2
     hinge_frames: int = 32
     hinge_sweep_deg: float = 10.0
     continuity_weight: float = 10.0
@@ -109,7 +113,7 @@ class ReconstructionConfig:
                 raise ValueError(f"{f.name} must be an integer, got {v!r}")
             if v < 0 or (v == 0 and f.name not in ("near_voxels", "min_wing_fraction",
                                                    "min_wing_score", "max_gap_frames",
-                                                   "hampel_sigmas")):
+                                                   "span_shift_mm", "hampel_sigmas")):
                 raise ValueError(f"{f.name} must be positive, got {v!r}")
         if self.levels < 1 or self.levels > 8:
             raise ValueError(f"levels must be 1..8, got {self.levels}")

@@ -28,7 +28,7 @@ from .segment import (
     segment,
 )
 from .track import fit_hinge
-from .wingfit import fit_chord, fit_chords
+from .wingfit import fit_chord, fit_wing
 
 __all__ = [
     "FrameReconstructor",
@@ -183,7 +183,12 @@ class FrameReconstructor:
                            sil if keep_silhouettes else None)
 
     def fit_wings(self, parts: FrameParts, full, dark) -> FrameParts:
-        """Fit each wing's rotation about its span (hinge → hull tip) to the silhouettes."""
+        """Fit each wing's rotation about its span (hinge → hull tip) to the silhouettes.
+
+        With ``config.span_shift_mm`` > 0 the span's direction is refined on the silhouettes
+        too (:func:`hullrec.wingfit.fit_wing`; the tip keeps the hull's distance from the
+        hinge).
+        """
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
             return parts
@@ -202,12 +207,16 @@ class FrameReconstructor:
             hinge, tip = ends[key]
             # the hull's tip (its farthest voxels, averaged) falls short of the wing's end
             tip = hinge + self.config.tip_extension * (tip - hinge)
-            found = fit_chords(self.projections, full, dark, hinge, tip,
-                               chord_ratio=self.config.chord_ratio,
-                               leading_edge_fraction=self.config.leading_edge_fraction,
-                               other=ends.get(other), n=2)
+            moved, found = fit_wing(self.projections, full, dark, hinge, tip,
+                                    chord_ratio=self.config.chord_ratio,
+                                    leading_edge_fraction=self.config.leading_edge_fraction,
+                                    other=ends.get(other), n=2,
+                                    max_shift_mm=self.config.span_shift_mm)
             if found:
-                w = replace(w, chord=found[0][0], score=found[0][1])
+                # the silhouettes set the span's direction, the hull its length
+                span = moved - hinge
+                w = replace(w, tip=hinge + np.linalg.norm(w.tip - hinge) * span
+                            / np.linalg.norm(span), chord=found[0][0], score=found[0][1])
             if len(found) > 1:
                 w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
             out[key] = w
@@ -245,7 +254,12 @@ def wing_side(parts: FrameParts, key: str, rot: np.ndarray) -> str | None:
 
 
 def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray:
-    """Coordinate search of the hinge (body coordinates) that maximises ``score``."""
+    """Hinge (body coordinates) that maximises ``score``: coordinate search, then a quadratic.
+
+    The coordinate search stops on a plateau of the (sampled, so slightly rough) score; a
+    quadratic fitted to the score on 19 points around its end (spacing the last step) puts the
+    peak between them, and is taken if the score there is higher.
+    """
     h, best = h0.copy(), score(h0)
     for step in steps:
         for _ in range(6):
@@ -255,6 +269,21 @@ def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray
             if vals[k] <= best:
                 break
             h, best = trials[k], vals[k]
+    # centre, the 6 axis neighbours and the 12 edge midpoints of the cube around h
+    offsets = np.array([o for o in np.ndindex(3, 3, 3)
+                        if sum(abs(v - 1) for v in o) <= 2], float) - 1
+    vals = np.array([best if not o.any() else score(h + steps[-1] * o) for o in offsets])
+    x, y, z = offsets.T
+    design = np.column_stack([np.ones(len(x)), x, y, z, x * x, y * y, z * z, x * y, x * z,
+                              y * z])
+    c = np.linalg.lstsq(design, vals, rcond=None)[0]
+    hess = np.array([[2 * c[4], c[7], c[8]], [c[7], 2 * c[5], c[9]], [c[8], c[9], 2 * c[6]]])
+    if np.all(np.linalg.eigvalsh(hess) < 0):
+        peak = np.linalg.solve(hess, -c[1:4])
+        if np.all(np.abs(peak) <= 1.0):
+            trial = h + steps[-1] * peak
+            if score(trial) > best:
+                h = trial
     return h
 
 
@@ -292,8 +321,10 @@ def fit_hinges(recon: FrameReconstructor, samples: list) -> dict:
         def score(h, items=items, cfg=cfg):
             total = 0.0
             for c, rot, w, sil in items:
+                hinge = c + rot @ h  # the model wing as in FrameReconstructor.fit_wings
+                tip = hinge + cfg.tip_extension * (w.tip - hinge)
                 _, sc = fit_chord(recon.projections, [s.full for s in sil],
-                                  [s.dark for s in sil], c + rot @ h, w.tip,
+                                  [s.dark for s in sil], hinge, tip,
                                   chord_ratio=cfg.chord_ratio,
                                   leading_edge_fraction=cfg.leading_edge_fraction,
                                   coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)

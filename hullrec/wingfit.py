@@ -3,18 +3,26 @@
 A voxel hull of a thin wing is puffed up in thickness (most where no camera sees the wing
 edge-on), so its shape says little about the wing's rotation about the span. The silhouettes
 say much more: a wing nearly edge-on to a camera is a thin line there, face-on a wide ellipse.
-Here the wing is a flat ellipse from root to tip (width ``chord_ratio`` × length, as
-a Drosophila wing) that turns about its span; each candidate rotation is projected into every
-camera (locally affine: an ellipse) and scored by how well it matches the silhouette:
+Here the wing is a flat planform from root to tip that turns about its span: at each point
+of the span its chord (an ellipse's, ``chord_ratio`` × length at most, as a Drosophila wing)
+lies ``leading_edge_fraction`` ahead of the span axis and the rest behind, i.e. two half
+ellipses of unequal width joined along the span (:class:`hullrec.morphology.Morphology`).
+Each candidate rotation is projected into every camera (locally affine) and scored by how well
+it matches the silhouette:
 
-- *precision*: the share of points spread over the candidate that fall inside the fly's
-  silhouette;
+- *precision*: of the points spread over the candidate that fall clear of the body's (dark)
+  silhouette, the share inside the fly's silhouette;
 - *recall*: the share of the wing's own silhouette pixels (fly but not body, near the wing)
   that the candidate covers.
 
-The score is the sum over cameras of their F1 (views where the wing's pixels are hidden by
-the body count through precision only). A coarse sweep over 360° (the planform sits behind its span
-axis, so leading and trailing edge differ) is refined around its best.
+Where the candidate lies over the body's silhouette a camera cannot tell whether the wing is
+there (nor where two translucent wings overlap, which look as dark as the body): each
+camera's F1 counts in proportion to the share of the candidate it sees clear of the body, and
+the score is the weighted mean over the cameras. (Points on the body counted as hits would let
+a candidate gain by turning into the body in a camera looking along the span, a bias of
+several degrees towards 90° pitch at mid-stroke.) Views where the wing has almost no pixels
+of its own count through precision only. A coarse sweep over 360° (the planform sits behind
+its span axis, so leading and trailing edge differ) is refined around its best.
 """
 
 from __future__ import annotations
@@ -23,13 +31,14 @@ from collections.abc import Sequence
 
 import numpy as np
 
-__all__ = ["fit_chord", "fit_chords"]
+__all__ = ["fit_chord", "fit_chords", "fit_wing"]
 
-# points spread evenly over the unit disk (sunflower), for precision
-_K = 64
-_R = np.sqrt((np.arange(_K) + 0.5) / _K)
-_A = np.arange(_K) * np.pi * (3 - np.sqrt(5))
-_DISK = np.column_stack([_R * np.cos(_A), _R * np.sin(_A)])
+
+def _disk(k: int) -> np.ndarray:
+    """``k`` points spread evenly over the unit disk (sunflower), shape (k, 2)."""
+    r = np.sqrt((np.arange(k) + 0.5) / k)
+    a = np.arange(k) * np.pi * (3 - np.sqrt(5))
+    return np.column_stack([r * np.cos(a), r * np.sin(a)])
 
 
 def _jacobian(p: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -51,54 +60,20 @@ def _segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return np.linalg.norm(pts - a - t[:, None] * d, axis=1)
 
 
-def fit_chord(projections, full, dark, root, tip, **kw) -> tuple[np.ndarray, float]:
-    """The best chord of :func:`fit_chords` and its score (NaN chord and 0 if none)."""
-    found = fit_chords(projections, full, dark, root, tip, n=1, **kw)
-    return found[0] if found else (np.full(3, np.nan), 0.0)
+def _scorer(projections, full, dark, root, tip, *, chord_ratio, leading_edge_fraction, other,
+            samples, max_pixels, pad_mm=0.0):
+    """How well wing poses fit the silhouettes, as a function ``score(spans, chords)``.
 
-
-def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
-               root: np.ndarray, tip: np.ndarray, *, chord_ratio: float = 0.28,
-               leading_edge_fraction: float = 0.4, coarse_deg: float = 10.0,
-               fine_deg: float = 2.0, other=None, n: int = 2,
-               min_separation_deg: float = 20.0,
-               max_pixels: int = 400) -> list[tuple[np.ndarray, float]]:
-    """Chord directions of a wing that fit the silhouettes: the best, and runners-up.
-
-    Some views leave two rotations about the span nearly equally good (mirror images of each
-    other for the cameras); the runner-up lets the tracking choose by continuity.
-
-    Parameters
-    ----------
-    projections : numpy.ndarray, shape (n_cams, 3, 4)
-    full, dark : sequences of numpy.ndarray, shape (H, W)
-        Fly and body silhouettes (nonzero inside), one per camera.
-    root, tip : numpy.ndarray, shape (3,)
-        Ends of the wing along its span (mm, lab frame).
-    chord_ratio : float
-        Maximum chord over span of the model planform.
-    leading_edge_fraction : float
-        Share of the chord ahead of the span axis (the planform's centre lies behind the axis
-        by ``(0.5 - fraction) × chord``), which makes the fit tell leading from trailing edge.
-    other : (root, tip) of the other wing, optional
-        Silhouette pixels nearer (by more than half a chord) to the other wing's span, in the
-        image, are not this wing's.
-
-    max_pixels : int
-        Wing pixels per camera used for the recall (an even subsample beyond this).
-    n : int
-        Candidates returned at most (distinct local maxima, ``min_separation_deg`` apart).
-
-    Returns
-    -------
-    list of (chord, score)
-        Best first. ``chord``: unit vector (trailing to leading edge), orthogonal to
-        ``tip - root``; ``score``: mean F1 over cameras (0..1). Empty if nothing to fit.
+    A pose is a span direction from ``root`` (the length is ``|tip - root|``) and a chord
+    orthogonal to it: ``score`` maps arrays of shape (k, 3) of each to scores of shape (k,).
+    The cameras are linearised at the wing's centre and its pixels gathered once, for poses
+    whose tip lies within ``pad_mm`` of ``tip``. Returns ``(score, s, u1, u2)`` (``s`` the
+    span of ``tip``, ``u1, u2`` a basis normal to it), or None if there is nothing to fit.
     """
     span = tip - root
     length = np.linalg.norm(span)
     if not np.isfinite(length) or length <= 0:
-        return []
+        return None
     s = span / length
     u1 = np.cross(s, [1.0, 0, 0] if abs(s[0]) < 0.9 else [0, 1.0, 0])
     u1 /= np.linalg.norm(u1)
@@ -108,14 +83,14 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
     views = []
     for p, f, d in zip(projections, full, dark, strict=True):
         m, j = _jacobian(p, centre)
-        reach = a * np.linalg.norm(j, 2) * 1.05 + 1
+        reach = (a + pad_mm) * np.linalg.norm(j, 2) * 1.05 + 1
         h, w = f.shape
         r0, r1 = int(max(0, m[1] - reach)), int(min(h, m[1] + reach + 1))
         c0, c1 = int(max(0, m[0] - reach)), int(min(w, m[0] + reach + 1))
         if r0 >= r1 or c0 >= c1:
             continue
-        win = (f[r0:r1, c0:c1] > 0) & (d[r0:r1, c0:c1] == 0)
-        ys, xs = np.nonzero(win)
+        fly, body = f[r0:r1, c0:c1] > 0, d[r0:r1, c0:c1] > 0
+        ys, xs = np.nonzero(fly & ~body)
         pts = np.column_stack([xs + c0, ys + r0]).astype(float)
         if other is not None and np.isfinite(other[0]).all() and np.isfinite(other[1]).all():
             mine = _segment_distance(pts, _uv(p, root), _uv(p, tip))
@@ -127,44 +102,86 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
         pts = pts[np.sum(pts**2, 1) <= reach**2]
         if len(pts) > max_pixels:  # recall is a share: an even subsample measures it as well
             pts = pts[:: int(np.ceil(len(pts) / max_pixels))]
-        views.append((f, m, j, pts))
+        # 1 wing, 0 outside the fly, -1 body (the wing may be there or not), on the window
+        # with a border of zeros (outside it: outside the fly, for any candidate)
+        value = np.zeros((r1 - r0 + 2, c1 - c0 + 2))
+        value[1:-1, 1:-1] = np.where(body, -1.0, 1.0 * fly)
+        views.append((value, np.array([c0 - 1.0, r0 - 1.0]), m, j, pts))
     if not views:
-        return []
+        return None
+    disk = _disk(samples)
+    # planform coordinates: along the span in [-1, 1] (x a), across it ahead of the axis up
+    # to 2 f (x b = half the maximum chord) and behind it down to -2 (1 - f)
+    ahead, behind = 2 * leading_edge_fraction, 2 * (1 - leading_edge_fraction)
+    disk = np.column_stack([disk[:, 0], np.where(disk[:, 1] > 0, ahead, behind) * disk[:, 1]])
 
-    def score(psi: np.ndarray) -> np.ndarray:
-        c = np.cos(psi)[:, None] * u1 + np.sin(psi)[:, None] * u2  # (k, 3)
-        total = np.zeros(len(psi))
-        for f, m0, j, pts0 in views:
-            ax1 = j @ (a * s)                       # (2,)
-            ax2 = (c * b) @ j.T                     # (k, 2)
-            shift = (2 * leading_edge_fraction - 1) * ax2  # planform centre off the axis
-            m = m0 + shift[:, None, :]              # (k, 1, 2)
-            pts = pts0[None] - shift[:, None, :]     # (k, n, 2)
-            # precision: sample points of each candidate ellipse inside the fly
-            q = m + _DISK[None, :, :1] * ax1 + _DISK[None, :, 1:] * ax2[:, None, :]
-            col = np.rint(q[..., 0]).astype(int)
-            row = np.rint(q[..., 1]).astype(int)
-            h, w = f.shape
-            ok = (col >= 0) & (col < w) & (row >= 0) & (row < h)
-            inside = np.zeros(col.shape, bool)
-            inside[ok] = f[row[ok], col[ok]] > 0
-            prec = inside.mean(1)
-            if pts0.shape[0] >= 5:
-                # recall: wing pixels inside each candidate ellipse
-                det = ax1[0] * ax2[:, 1] - ax1[1] * ax2[:, 0]
-                det = np.where(np.abs(det) < 1e-9, 1e-9, det)
-                # inverse of [ax1 ax2] applied to pts
-                x = ax2[:, 1, None] * pts[..., 0] - ax2[:, 0, None] * pts[..., 1]
-                y = -ax1[1] * pts[..., 0] + ax1[0] * pts[..., 1]
-                x, y = x / det[:, None], y / det[:, None]
+    def score(spans: np.ndarray, chords: np.ndarray) -> np.ndarray:
+        total = np.zeros(len(chords))
+        weights = 0.0
+        moved = a * (spans - s)                     # (k, 3) centre offsets
+        for value, corner, m, j, pts in views:
+            ax1 = (a * spans) @ j.T                 # (k, 2)
+            ax2 = (b * chords) @ j.T                # (k, 2)
+            off = moved @ j.T                       # (k, 2)
+            # precision: sample points of each candidate in the fly, of those clear of the
+            # body; the view's weight: the share clear of the body
+            q = (m + off - corner)[:, None, :] + disk[None, :, :1] * ax1[:, None, :] + \
+                disk[None, :, 1:] * ax2[:, None, :]
+            h, w = value.shape
+            col = np.clip(np.rint(q[..., 0]).astype(int), 0, w - 1)
+            row = np.clip(np.rint(q[..., 1]).astype(int), 0, h - 1)
+            v = value[row, col]
+            clear = np.sum(v >= 0, axis=1)
+            prec = np.sum(v > 0, axis=1) / np.maximum(clear, 1)
+            weight = clear / v.shape[1]
+            if pts.shape[0] >= 5:
+                # recall: wing pixels inside each candidate (planform coordinates of pts)
+                px = pts[None, :, 0] - off[:, :1]
+                py = pts[None, :, 1] - off[:, 1:]
+                det = ax1[:, 0] * ax2[:, 1] - ax1[:, 1] * ax2[:, 0]
+                det = np.where(np.abs(det) < 1e-9, 1e-9, det)[:, None]
+                x = (ax2[:, 1:] * px - ax2[:, :1] * py) / det
+                y = (ax1[:, :1] * py - ax1[:, 1:] * px) / det
+                y = y / np.where(y > 0, ahead, behind)
                 rec = np.mean(x**2 + y**2 <= 1.0, axis=1)
-                total += 2 * prec * rec / np.maximum(prec + rec, 1e-9)
+                total += weight * 2 * prec * rec / np.maximum(prec + rec, 1e-9)
             else:
-                total += prec
-        return total / len(views)
+                total += weight * prec
+            weights = weights + weight
+        return total / np.maximum(weights, 1e-9)
 
+    return score, s, u1, u2
+
+
+def _turn(span: np.ndarray, chord: np.ndarray, psi: np.ndarray) -> np.ndarray:
+    """``chord`` turned about ``span`` by angles ``psi`` (radians, shape (k,)): shape (k, 3)."""
+    psi = np.asarray(psi, dtype=float)[:, None]
+    return np.cos(psi) * chord + np.sin(psi) * np.cross(span, chord)
+
+
+def _best_turn(score, span: np.ndarray, chord: np.ndarray, half_deg: float,
+               step_deg: float) -> tuple[np.ndarray, float]:
+    """Best chord within ``half_deg`` of ``chord`` about ``span``, and its score."""
+    psi = np.deg2rad(np.arange(-half_deg, half_deg + 1e-9, step_deg))
+    chords = _turn(span, chord, psi)
+    vals = score(np.broadcast_to(span, chords.shape), chords)
+    k = int(np.argmax(vals))
+    best = psi[k]
+    if 0 < k < len(psi) - 1:  # parabolic peak between the samples
+        y0, y1, y2 = vals[k - 1], vals[k], vals[k + 1]
+        den = y0 - 2 * y1 + y2
+        if den < 0:
+            best += np.clip(0.5 * (y0 - y2) / den, -1, 1) * np.deg2rad(step_deg)
+    return _turn(span, chord, [best])[0], float(vals[k])
+
+
+def _candidates(found, n: int, coarse_deg: float, fine_deg: float,
+                min_separation_deg: float) -> list[tuple[np.ndarray, float]]:
+    """Distinct local maxima of the fit over a full turn about the scorer's span."""
+    score, s, u1, _ = found
     psi = np.deg2rad(np.arange(0.0, 360.0, coarse_deg))
-    sc = score(psi)
+    chords = _turn(s, u1, psi)
+    sc = score(np.broadcast_to(s, chords.shape), chords)
     half = len(psi) // 2
     folded = np.maximum(sc[:half], sc[half:2 * half])  # the chord as an axis (mod 180°)
     peaks = [i for i in range(half)
@@ -177,18 +194,137 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
             chosen.append(i)
         if len(chosen) == n:
             break
-    out = []
-    for i in chosen:
-        start = psi[i] if sc[i] >= sc[i + half] else psi[i + half]
-        fine = start + np.deg2rad(np.arange(-coarse_deg, coarse_deg + 1e-9, fine_deg))
-        sf = score(fine)
-        k = int(np.argmax(sf))
-        best = fine[k]
-        if 0 < k < len(fine) - 1:  # parabolic peak between the fine samples
-            y0, y1, y2 = sf[k - 1], sf[k], sf[k + 1]
-            den = y0 - 2 * y1 + y2
-            if den < 0:
-                best += np.clip(0.5 * (y0 - y2) / den, -1, 1) * np.deg2rad(fine_deg)
-        out.append((np.cos(best) * u1 + np.sin(best) * u2, float(sf[k])))
+    out = [_best_turn(score, s, chords[i] if sc[i] >= sc[i + half] else chords[i + half],
+                      coarse_deg, fine_deg) for i in chosen]
     out.sort(key=lambda cs: -cs[1])
     return out
+
+
+def _move_span(score, root: np.ndarray, tip: np.ndarray, span: np.ndarray, chord: np.ndarray,
+               best: float, steps_mm: Sequence[float], max_shift_mm: float, turn_deg: float):
+    """Pattern search of the span (tip across it) and chord; see :func:`fit_wing`."""
+    length = np.linalg.norm(tip - root)
+    turn = np.deg2rad(turn_deg)
+    grid = np.array([(i, k) for i in (-1, 0, 1) for k in (-1, 0, 1) if i or k], float)
+    c = chord
+    for step in steps_mm:
+        for _ in range(8):
+            normal = np.cross(span, c)
+            moved = length * span + step * (grid[:, :1] * c + grid[:, 1:] * normal)
+            moved = moved[np.linalg.norm(root + moved - tip, axis=1) <= max_shift_mm]
+            spans = moved / np.linalg.norm(moved, axis=1, keepdims=True)
+            chords = c - np.sum(c * spans, 1, keepdims=True) * spans
+            chords /= np.linalg.norm(chords, axis=1, keepdims=True)
+            spans = np.vstack([spans, span, span])
+            chords = np.vstack([chords, _turn(span, c, [turn, -turn])])
+            vals = score(spans, chords)
+            k = int(np.argmax(vals))
+            if vals[k] <= best:
+                break
+            span, c, best = spans[k], chords[k], float(vals[k])
+    return span, c, best
+
+
+def fit_chord(projections, full, dark, root, tip, **kw) -> tuple[np.ndarray, float]:
+    """The best chord of :func:`fit_chords` and its score (NaN chord and 0 if none)."""
+    found = fit_chords(projections, full, dark, root, tip, n=1, **kw)
+    return found[0] if found else (np.full(3, np.nan), 0.0)
+
+
+def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
+               root: np.ndarray, tip: np.ndarray, **kw) -> list[tuple[np.ndarray, float]]:
+    """Chord directions of a wing about a given span that fit the silhouettes.
+
+    :func:`fit_wing` with the span kept (``max_shift_mm=0``); the same parameters otherwise.
+
+    Returns
+    -------
+    list of (chord, score)
+        As :func:`fit_wing`.
+    """
+    return fit_wing(projections, full, dark, root, tip, max_shift_mm=0.0, **kw)[1]
+
+
+def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
+             root: np.ndarray, tip: np.ndarray, *, chord_ratio: float = 0.28,
+             leading_edge_fraction: float = 0.4, other=None, n: int = 2,
+             coarse_deg: float = 10.0, fine_deg: float = 2.0,
+             min_separation_deg: float = 20.0, samples: int = 128, max_pixels: int = 800,
+             max_shift_mm: float = 0.2,
+             steps_mm: Sequence[float] = (0.08, 0.04, 0.02),
+             turn_deg: float = 4.0) -> tuple[np.ndarray, list[tuple[np.ndarray, float]]]:
+    """A wing's span and its rotations about it that fit the silhouettes.
+
+    The chord is swept through a full turn about the span ``root``–``tip``; some views leave
+    two rotations nearly equally good (mirror images of each other for the cameras), so the
+    runners-up are kept for the tracking to choose by continuity. Then the span itself: the
+    tip of a voxel hull is coarse (voxels, and a hull puffed where no camera sees the wing
+    edge-on), the silhouettes place it better. A pattern search moves the tip along the best
+    chord and along the wing's normal (a 3 × 3 grid ``step`` apart; the root and the span's
+    length fixed) and turns the chord by ``turn_deg`` either way, to the best of these until
+    the current pose is best, then with the next, smaller step of ``steps_mm``; runners-up
+    scoring within 5 % of the best are searched from too, and the search ending best sets the
+    span. The chord and the runners-up are then refined about it.
+
+    Parameters
+    ----------
+    projections : numpy.ndarray, shape (n_cams, 3, 4)
+    full, dark : sequences of numpy.ndarray, shape (H, W)
+        Fly and body silhouettes (nonzero inside), one per camera.
+    root, tip : numpy.ndarray, shape (3,)
+        Ends of the wing along its span (mm, lab frame): hinge and a first tip (the hull's).
+    chord_ratio : float
+        Maximum chord over span of the model planform.
+    leading_edge_fraction : float
+        Share of the local chord ahead of the span axis, which makes the fit tell leading from
+        trailing edge.
+    other : (root, tip) of the other wing, optional
+        Silhouette pixels nearer (by more than half a chord) to the other wing's span, in the
+        image, are not this wing's.
+    n : int
+        Candidates returned at most (distinct local maxima, ``min_separation_deg`` apart).
+    coarse_deg, fine_deg : float
+        Steps of the sweep over a full turn and of its refinement.
+    samples : int
+        Points spread over each candidate for its precision.
+    max_pixels : int
+        Wing pixels per camera used for the recall (an even subsample beyond this).
+    max_shift_mm : float
+        The tip moves at most this far from ``tip`` (0: the span is kept).
+    steps_mm : sequence of float
+        Step lengths of the span search, coarse to fine.
+    turn_deg : float
+        Turn of the chord per search step, and the range of the final refinement.
+
+    Returns
+    -------
+    tip : numpy.ndarray, shape (3,)
+        The wing's tip, at the distance of ``tip`` from ``root``.
+    list of (chord, score)
+        Best first. ``chord``: unit vector (trailing to leading edge), orthogonal to the
+        returned span; ``score``: mean F1 over cameras, each weighted by the share of the
+        candidate it sees clear of the body (0..1). Empty if nothing to fit.
+    """
+    found = _scorer(projections, full, dark, root, tip, chord_ratio=chord_ratio,
+                    leading_edge_fraction=leading_edge_fraction, other=other,
+                    samples=samples, max_pixels=max_pixels,
+                    pad_mm=max_shift_mm)
+    if found is None:
+        return tip, []
+    cands = _candidates(found, n, coarse_deg, fine_deg, min_separation_deg)
+    if not cands or max_shift_mm <= 0 or not len(steps_mm):
+        return tip, cands
+    score, s0 = found[0], found[1]
+    # from the best rotation, and from any runner-up nearly as good (the tip of a hull can
+    # favour the mirror rotation): the search that ends best sets the span
+    searched = [(i, _move_span(score, root, tip, s0, c, sc, steps_mm, max_shift_mm, turn_deg))
+                for i, (c, sc) in enumerate(cands) if sc >= 0.95 * cands[0][1]]
+    won, (span, chord, _) = max(searched, key=lambda r: r[1][2])
+    out = []
+    for c, _ in cands:  # every rotation, refined about that span
+        c = c - np.dot(c, span) * span
+        out.append(_best_turn(score, span, c / np.linalg.norm(c), turn_deg, fine_deg))
+    out[won] = max(out[won], _best_turn(score, span, chord, turn_deg, fine_deg),
+                   key=lambda cs: cs[1])
+    out.sort(key=lambda cs: -cs[1])
+    return root + np.linalg.norm(tip - root) * span, out

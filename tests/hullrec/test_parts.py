@@ -1,4 +1,4 @@
-"""Parts and the wing fit: neighbourhoods of voxels, and a rendered wing's rotation."""
+"""Parts and the wing fit: neighbourhoods of voxels, a rendered wing's rotation and span."""
 
 import numpy as np
 import pytest
@@ -7,7 +7,7 @@ from calibration.synthetic import lab_rig
 from hullrec.carve import projection_matrices
 from hullrec.parts import _near
 from hullrec.segment import estimate_background, fit_segmenter, segment
-from hullrec.wingfit import fit_chords
+from hullrec.wingfit import fit_chords, fit_wing
 from pipeline.sim.flymodel import FlyModel, FlyState
 from pipeline.sim.render import Optics, Renderer
 
@@ -20,20 +20,19 @@ def test_near_equals_brute_force(rng):
         np.testing.assert_array_equal(_near(q, ref, (60, 60, 60), r), d <= r)
 
 
-@pytest.mark.parametrize("phi, eta", [(40, 37), (100, 143), (150, 120), (70, 60)])
-def test_wing_rotation_from_silhouettes(phi, eta):
+def _rendered_wing(phi, eta, seed=1):
+    """Silhouettes of a rendered fly, its cameras and its wings' (hinge, span, chord)."""
     rig = lab_rig(seed=4, size=(320, 320))
     model = FlyModel()
     ang = (np.radians(phi), 0.0, np.radians(eta))
     state = FlyState(np.zeros(3), 0.4, np.radians(45), 0.0, ang, ang)
-    ren = Renderer(rig, Optics(), seed=1)
+    ren = Renderer(rig, Optics(), seed=seed)
     images = ren.render([model.pose(state)], noise=True)
     # background and levels from a few renders with the wings elsewhere
     others = [ren.render([model.pose(FlyState(np.zeros(3), 0.4, np.radians(45), 0.0,
                                               (np.radians(p), 0.0, 1.2),
                                               (np.radians(p), 0.0, 1.2)))])
               for p in (20, 60, 100, 140, 170)]
-    p = projection_matrices(rig.dlt)
     full, dark = [], []
     for c in range(3):
         stack = np.stack([o[c] for o in others] + [images[c]])
@@ -41,13 +40,44 @@ def test_wing_rotation_from_silhouettes(phi, eta):
         s = segment(images[c], seg)
         full.append(s.full)
         dark.append(s.dark)
-    frames = model.wing_frames(state)
+    return projection_matrices(rig.dlt), full, dark, model.wing_frames(state)
+
+
+def _angle_deg(u, v):
+    cos = abs(u @ v) / (np.linalg.norm(u) * np.linalg.norm(v))
+    return np.degrees(np.arccos(min(cos, 1.0)))
+
+
+@pytest.mark.parametrize("phi, eta", [(40, 37), (100, 143), (150, 120), (70, 60)])
+def test_wing_rotation_from_silhouettes(phi, eta):
+    p, full, dark, frames = _rendered_wing(phi, eta)
     hinge, s_vec, c_vec = frames["left"]
     other = frames["right"]
     found = fit_chords(p, full, dark, hinge, hinge + 2.5 * s_vec,
                        other=(other[0], other[0] + 2.5 * other[1]))
     best = found[0][0]
-    err = np.degrees(np.arccos(min(1.0, abs(best @ c_vec))))
-    assert err < 4.0
+    assert _angle_deg(best, c_vec) < 4.0
     # the leading edge is told from the trailing edge (the planform sits behind its axis)
     assert best @ c_vec > 0
+
+
+@pytest.mark.parametrize("phi, eta", [(40, 37), (100, 143)])
+def test_wing_span_moves_back_onto_the_wing(phi, eta):
+    p, full, dark, frames = _rendered_wing(phi, eta)
+    hinge, s_vec, c_vec = frames["left"]
+    other = frames["right"]
+    n_vec = np.cross(s_vec, c_vec)
+    for push in (0.12 * c_vec, -0.12 * n_vec, 0.08 * (n_vec - c_vec)):
+        start = hinge + 2.5 * s_vec + push  # a tip off the wing, as a hull's can be
+        tip, found = fit_wing(p, full, dark, hinge, start,
+                              other=(other[0], other[0] + 2.5 * other[1]))
+        span = (tip - hinge) / np.linalg.norm(tip - hinge)
+        assert np.linalg.norm(tip - hinge) == pytest.approx(np.linalg.norm(start - hinge))
+        assert np.linalg.norm(tip - start) <= 0.2 + 1e-9
+        before = _angle_deg(start - hinge, s_vec)
+        assert _angle_deg(span, s_vec) < 0.25 * before
+        assert _angle_deg(found[0][0], c_vec) < 2.5
+        assert abs(found[0][0] @ span) < 1e-9
+    # with no shift allowed the span is the one given
+    tip, found = fit_wing(p, full, dark, hinge, start, max_shift_mm=0.0)
+    np.testing.assert_array_equal(tip, start)
