@@ -44,6 +44,7 @@ __all__ = [
     "hampel",
     "leading_edge_prior",
     "track",
+    "trend_outliers",
 ]
 
 
@@ -153,6 +154,78 @@ def hampel(x: np.ndarray, half_window: int, sigmas: float) -> np.ndarray:
         return np.abs(x - med) > sigmas * np.maximum(mad, 1e-9) + 1e-12
 
 
+def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
+                   rounds: int = 5) -> np.ndarray:
+    """Outliers of a smooth series (NaN-aware), judged against its local trend.
+
+    Each frame is compared with the quadratic fitted to the ``2·half_window`` frames around it
+    (not itself; not the first and last ``half_window`` frames): a frame is an outlier when
+    its residual exceeds ``sigmas`` robust SDs of all the residuals. Unlike :func:`hampel`,
+    whose spread is that of the values in the window, this holds where the series moves fast
+    (a stroke reversal). Outliers are taken one per neighbourhood (the largest) and the rest
+    judged again without them, up to ``rounds`` times, so that one bad frame does not condemn
+    its neighbours; at the end each is judged once more against the frames kept.
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (n,)
+    half_window : int
+        Neighbours on each side.
+    sigmas : float
+        Threshold in robust SDs (1.4826 × the median absolute residual, all frames in).
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (n,)
+    """
+    n, h = len(x), half_window
+    bad = np.zeros(n, bool)
+    if n < 2 * h + 1 or h < 1:
+        return bad
+    t = np.r_[np.arange(-h, 0), np.arange(1, h + 1)].astype(float)
+    basis = np.stack([np.ones_like(t), t, t * t])          # (3, 2h)
+    x = np.asarray(x, dtype=float)
+
+    def residuals(kept, side):
+        """Each frame of ``x`` less the quadratic through its neighbours in ``kept`` (at
+        least ``side`` on each side, four in all)."""
+        win = np.lib.stride_tricks.sliding_window_view(
+            np.pad(kept, h, constant_values=np.nan), 2 * h + 1)
+        nb = np.delete(win, h, axis=1)                      # (n, 2h) neighbours
+        m = np.isfinite(nb)
+        enough = (m[:, :h].sum(1) >= side) & (m[:, h:].sum(1) >= side) & \
+            (m.sum(1) >= 4) & np.isfinite(x)
+        r = np.full(n, np.nan)
+        if enough.any():
+            mw = m[enough].astype(float)
+            a = np.einsum("nk,ik,jk->nij", mw, basis, basis)
+            b = np.einsum("nk,ik,nk->ni", mw, basis, np.where(m[enough], nb[enough], 0.0))
+            r[enough] = x[enough] - np.linalg.solve(a, b[..., None])[:, 0, 0]
+        return r
+
+    limit = None
+    for _ in range(rounds):
+        r = residuals(np.where(bad, np.nan, x), side=max(1, h - 1))
+        r[bad] = np.nan
+        # not the ends: a one-sided window leaves the cubic term of the motion in the residual
+        r[:h] = r[n - h:] = np.nan
+        if not np.isfinite(r).any():
+            break
+        if limit is None:  # the spread of the residuals, once, with every frame in
+            limit = sigmas * max(1.4826 * np.nanmedian(np.abs(r)), 1e-9)
+        z = np.where(np.isfinite(r), np.abs(r), 0.0)
+        peak = z == np.max(np.lib.stride_tricks.sliding_window_view(
+            np.pad(z, h), 2 * h + 1), axis=1)
+        new = peak & (z > limit)
+        if not new.any():
+            break
+        bad |= new
+    if bad.any():  # a good frame beside two bad ones can be taken first: judged again
+        r = residuals(np.where(bad, np.nan, x), side=1)
+        bad &= ~(np.abs(r) <= limit)
+    return bad
+
+
 def _fill(x: np.ndarray, max_gap: int, context: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate interior NaN gaps up to ``max_gap`` frames; returns (x, filled).
 
@@ -207,10 +280,14 @@ def _unit(v):
         return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _clean(x, cfg, fps, kind, cutoff=0.0, window=0):
-    """Hampel, fill, smooth one series; returns (x, filled mask, missing mask)."""
+def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False):
+    """Hampel (and with ``trend`` :func:`trend_outliers`), fill, smooth one series; returns
+    (x, filled mask)."""
     x = x.copy()
-    x[hampel(x, cfg.hampel_window // 2 or 1, cfg.hampel_sigmas)] = np.nan
+    half = cfg.hampel_window // 2 or 1
+    x[hampel(x, half, cfg.hampel_sigmas)] = np.nan
+    if trend:
+        x[trend_outliers(x, half, cfg.hampel_sigmas)] = np.nan
     x, filled = _fill(x, cfg.max_gap_frames)
     x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
     return x, filled
@@ -342,15 +419,19 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     for side in ("left", "right"):
         phi, theta, eta = wing_angle[side]
         res, fl = [], np.zeros(n, bool)
-        for a in (_unwrap(phi), theta, _unwrap(eta)):
-            x, f = _clean(a, cfg, fps, "savgol", window=bw)
+        # stroke and deviation are smooth through the reversals; the pitch turns too fast
+        # there for a local quadratic, and its outliers are the Viterbi's business
+        for a, trend in ((_unwrap(phi), True), (theta, True), (_unwrap(eta), False)):
+            x, f = _clean(a, cfg, fps, "savgol", window=bw, trend=trend)
             res.append(x)
             fl |= f
         wings_out[side] = tuple(res)
         missing = ~np.isfinite(res[0])
+        # not measured, or an outlier: interpolated either way
+        interpolated = (~wing[side]["ok"] | fl) & ~missing
         quality[side] = np.where(missing, "missing",
-                                 np.where(~wing[side]["ok"], "filled", "measured"))
-        filled_count[side] = int(np.sum(~wing[side]["ok"] & ~missing))
+                                 np.where(interpolated, "filled", "measured"))
+        filled_count[side] = int(np.sum(interpolated))
     counts = {"body": body_count, "left": wing["left"]["count"],
               "right": wing["right"]["count"]}
     return Kinematics(position=pos, yaw=yaw_s, pitch=pitch_s, roll=roll_s, wings=wings_out,

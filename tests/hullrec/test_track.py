@@ -6,7 +6,7 @@ import pytest
 from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
 from hullrec.config import ReconstructionConfig
 from hullrec.parts import FrameParts, WingPart
-from hullrec.track import _fill, choose_by_continuity, fit_hinge, hampel, track
+from hullrec.track import _fill, choose_by_continuity, fit_hinge, hampel, track, trend_outliers
 
 
 def test_fit_hinge_recovers_the_common_point(rng):
@@ -24,6 +24,23 @@ def test_hampel_flags_spikes_only(rng):
     x[80] = np.nan
     out = hampel(x, 3, 4.0)
     assert set(np.flatnonzero(out)) == {40, 120}
+
+
+def test_trend_outliers_at_a_stroke_reversal(rng):
+    # a stroke angle at 8000 fps, 250 Hz: a bad frame right at the reversal
+    t = np.arange(400)
+    x = 10 + 75 * (1 - np.cos(2 * np.pi * 250 * t / 8000)) + rng.normal(0, 0.5, len(t))
+    x[[16, 17, 112, 250]] += [28.0, 25.0, -20.0, 15.0]  # two adjacent at a reversal
+    x[200] = np.nan
+    assert not hampel(x, 3, 4.0)[16]  # the values' spread there hides it from Hampel
+    out = trend_outliers(x, 3, 4.0)
+    assert set(np.flatnonzero(out)) == {16, 17, 112, 250}
+
+
+def test_trend_outliers_spare_a_clean_series(rng):
+    t = np.arange(400)
+    x = 75 * np.sin(2 * np.pi * 250 * t / 8000) + rng.normal(0, 0.5, len(t))
+    assert trend_outliers(x, 3, 4.0).sum() <= 1  # four sigmas: one false alarm at most
 
 
 def test_fill_keeps_the_turning_point():
