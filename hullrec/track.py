@@ -159,12 +159,14 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
     """Outliers of a smooth series (NaN-aware), judged against its local trend.
 
     Each frame is compared with the quadratic fitted to the ``2·half_window`` frames around it
-    (not itself; not the first and last ``half_window`` frames): a frame is an outlier when
-    its residual exceeds ``sigmas`` robust SDs of all the residuals. Unlike :func:`hampel`,
-    whose spread is that of the values in the window, this holds where the series moves fast
-    (a stroke reversal). Outliers are taken one per neighbourhood (the largest) and the rest
-    judged again without them, up to ``rounds`` times, so that one bad frame does not condemn
-    its neighbours; at the end each is judged once more against the frames kept.
+    (not itself; not the first and last ``half_window`` frames; beside a gap, the quadratic
+    through up to ``2·half_window`` frames on one side, against twice the threshold): a frame
+    is an outlier when its residual exceeds ``sigmas`` robust SDs of all the residuals.
+    Unlike :func:`hampel`, whose spread is that of the values in the window, this holds where
+    the series moves fast (a stroke reversal). Outliers are taken one per neighbourhood (the
+    largest) and the rest judged again without them, up to ``rounds`` times, so that one bad
+    frame does not condemn its neighbours; at the end each is judged once more against the
+    frames kept.
 
     Parameters
     ----------
@@ -182,18 +184,18 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
     bad = np.zeros(n, bool)
     if n < 2 * h + 1 or h < 1:
         return bad
-    t = np.r_[np.arange(-h, 0), np.arange(1, h + 1)].astype(float)
-    basis = np.stack([np.ones_like(t), t, t * t])          # (3, 2h)
     x = np.asarray(x, dtype=float)
 
-    def residuals(kept, side):
-        """Each frame of ``x`` less the quadratic through its neighbours in ``kept`` (at
-        least ``side`` on each side, four in all)."""
+    def residuals(kept, half, side):
+        """Each frame of ``x`` less the quadratic through its neighbours in ``kept`` within
+        ``half`` frames (at least ``side`` on each side, four in all)."""
+        t = np.r_[np.arange(-half, 0), np.arange(1, half + 1)].astype(float)
+        basis = np.stack([np.ones_like(t), t, t * t])      # (3, 2 half)
         win = np.lib.stride_tricks.sliding_window_view(
-            np.pad(kept, h, constant_values=np.nan), 2 * h + 1)
-        nb = np.delete(win, h, axis=1)                      # (n, 2h) neighbours
+            np.pad(kept, half, constant_values=np.nan), 2 * half + 1)
+        nb = np.delete(win, half, axis=1)                   # (n, 2 half) neighbours
         m = np.isfinite(nb)
-        enough = (m[:, :h].sum(1) >= side) & (m[:, h:].sum(1) >= side) & \
+        enough = (m[:, :half].sum(1) >= side) & (m[:, half:].sum(1) >= side) & \
             (m.sum(1) >= 4) & np.isfinite(x)
         r = np.full(n, np.nan)
         if enough.any():
@@ -203,12 +205,21 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
             r[enough] = x[enough] - np.linalg.solve(a, b[..., None])[:, 0, 0]
         return r
 
-    limit = None
-    for _ in range(rounds):
-        r = residuals(np.where(bad, np.nan, x), side=max(1, h - 1))
-        r[bad] = np.nan
+    def judged(kept):
+        """Residuals in units of the threshold: two-sided where the frame has neighbours on
+        both sides, else extrapolated from one side (a frame beside a gap, where a wing
+        being lost leaves bad frames) against twice the threshold."""
+        r = residuals(kept, h, max(1, h - 1))
         # not the ends: a one-sided window leaves the cubic term of the motion in the residual
         r[:h] = r[n - h:] = np.nan
+        one = residuals(kept, 2 * h, 0) / 2
+        one[:h] = one[n - h:] = np.nan
+        return np.where(np.isfinite(r), r, one)
+
+    limit = None
+    for _ in range(rounds):
+        r = judged(np.where(bad, np.nan, x))
+        r[bad] = np.nan
         if not np.isfinite(r).any():
             break
         if limit is None:  # the spread of the residuals, once, with every frame in
@@ -221,7 +232,7 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
             break
         bad |= new
     if bad.any():  # a good frame beside two bad ones can be taken first: judged again
-        r = residuals(np.where(bad, np.nan, x), side=1)
+        r = residuals(np.where(bad, np.nan, x), h, 1)
         bad &= ~(np.abs(r) <= limit)
     return bad
 

@@ -37,6 +37,16 @@ def test_trend_outliers_at_a_stroke_reversal(rng):
     assert set(np.flatnonzero(out)) == {16, 17, 112, 250}
 
 
+def test_trend_outliers_beside_a_gap(rng):
+    # a wing being lost: its last frame before a gap is far off, its window one-sided
+    t = np.arange(200)
+    x = 10 + 75 * (1 - np.cos(2 * np.pi * 250 * t / 8000)) + rng.normal(0, 0.5, len(t))
+    x[104:110] = np.nan
+    x[103] += 30.0
+    out = trend_outliers(x, 3, 4.0)
+    assert set(np.flatnonzero(out)) == {103}
+
+
 def test_trend_outliers_spare_a_clean_series(rng):
     t = np.arange(400)
     x = 75 * np.sin(2 * np.pi * 250 * t / 8000) + rng.normal(0, 0.5, len(t))
