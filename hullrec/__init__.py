@@ -6,7 +6,7 @@ Knows cameras through :mod:`calibration`, nothing of movie files (see :mod:`pipe
 - :mod:`hullrec.segment`: background, contrast levels, silhouettes;
 - :mod:`hullrec.carve`: coarse-to-fine voxel carving;
 - :mod:`hullrec.parts`: body, pin and wings of a hull; body axis and pin from 2D silhouettes;
-- :mod:`hullrec.wingfit`: a wing's rotation about its span fitted to the silhouettes;
+- :mod:`hullrec.wingfit`: a wing's span and its rotation about it fitted to the silhouettes;
 - :mod:`hullrec.reconstruct`: one frame set to its parts; per-movie fitting (hinges);
 - :mod:`hullrec.track`: parts over time to 12-DOF kinematics.
 

@@ -40,8 +40,11 @@ NAN3 = np.full(3, np.nan)
 class WingPart:
     """One wing's voxels summarised (lab frame, mm; unit vectors).
 
-    ``score`` is the silhouette fit of the chord (0..1, :mod:`hullrec.wingfit`), NaN when the
-    chord comes from the hull alone; ``alt_chord``/``alt_score`` the runner-up rotation.
+    ``tip`` is the mean of the wing's farthest voxels; once the wing is fitted to the
+    silhouettes (:meth:`hullrec.reconstruct.FrameReconstructor.fit_wings`) its direction from
+    the hinge is the fit's, at the same distance. ``score`` is the silhouette fit of the chord
+    (0..1, :mod:`hullrec.wingfit`), NaN when the chord comes from the hull alone;
+    ``alt_chord``/``alt_score`` the runner-up rotation.
     """
 
     count: int

@@ -42,8 +42,4 @@ def test_closed_loop_recovers_known_gains(tmp_path, scenario, ctrl, seed):
         progress=False)
     r = closed_loop(movie, tmp_path / "out")
     _check(r)
-    if scenario == "pitch-down" and r.torque_error_fraction > 0.10:
-        # not met: the worst wingbeat-mean torque is 10.8 % of the range off (wing-pitch
-        # errors of the reconstruction, issue 4); the gains, intervals and timing pass above
-        pytest.xfail(f"torque {100 * r.torque_error_fraction:.1f} % of the range > 10 %")
     assert r.torque_error_fraction <= 0.10
