@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .analysis.summary import analyze_table
+from .analysis.summary import analyze_table, pitch_series
 from .analysis.torque import quasi_steady_torque
 from .analysis.wingbeats import find_wingbeats
 from .process import process_movie
@@ -116,7 +116,7 @@ def closed_loop(movie: str | Path, out_root: str | Path) -> ClosedLoop:
     _, ref = analyze_table(truth.drop(columns="body_pitch_continuous_deg", errors="ignore"),
                            fps, onset, name=str(movie / "truth.csv"))
     # torque: the same beats (from the truth's strokes) for both
-    t = 1000.0 * (truth["frame"].to_numpy() - onset) / fps
+    t, _ = pitch_series(truth, fps, onset)
     beats = find_wingbeats(t, truth["left_stroke_deg"].to_numpy(float),
                            truth["right_stroke_deg"].to_numpy(float))
     tq_rec = beats.means(quasi_steady_torque(kin, fps)[:, 1] * 1e9)
