@@ -1,6 +1,9 @@
 """Calibration accuracy: flydra's real 5-camera data set and a simulated wand.
 
-    python bench/calibration_accuracy.py [--shared ../shared/data]
+    python bench/calibration_accuracy.py [--flydra DIR]
+
+DIR: a folder with flydra's sample calibration (MIT licence), ``cam1.points4cal.dat`` ...
+``cam5.points4cal.dat``; without it the real-data part is left out.
 
 Prints, per flydra camera, the reprojection error of our DLT fit beside a plain least-squares
 DLT; and for a simulated wand (19.5 mm, 200 frames, 0.3 px noise, 10 % missing, 5 gross
@@ -76,14 +79,13 @@ def wand(seed: int) -> None:
 
 if __name__ == "__main__":
     ap = argparse.ArgumentParser()
-    ap.add_argument("--shared", type=Path,
-                    default=Path(__file__).resolve().parents[2] / "shared" / "data")
+    ap.add_argument("--flydra", type=Path, default=None,
+                    help="flydra's sample calibration folder (real data; optional)")
     ap.add_argument("--seeds", type=int, nargs="*", default=[195, 1, 2])
     args = ap.parse_args()
-    folder = args.shared / "flydra_sample_calibration"
-    if folder.is_dir():
-        flydra(folder)
+    if args.flydra is not None and args.flydra.is_dir():
+        flydra(args.flydra)
     else:
-        print(f"(flydra data not found at {folder})")
+        print("(no flydra data given: --flydra DIR; real-data part left out)")
     for s in args.seeds:
         wand(s)

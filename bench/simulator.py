@@ -57,7 +57,7 @@ def main():
     weight = m.mass_mg * 1e-6 * m.gravity
     f0, t0 = cycle_mean_load(s, m, 45.0)
     tr = trim(s, m)
-    print("Quasi-steady sanity (body still at 45°, REFERENCE stroke 20..170°):")
+    print("Quasi-steady sanity (body still at 45°, reference stroke 20..170°):")
     print(f"  vertical force / weight {f0[2] / weight:.3f}; pitch torque {t0[1] * 1e9:+.3f} nN·m;"
           f" d(torque)/d(phi_front) "
           f"{(cycle_mean_load(s, m, 45.0, 21.0)[1][1] - t0[1]) * 1e9:+.3f} nN·m/deg")

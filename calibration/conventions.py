@@ -1,4 +1,4 @@
-"""Pixel conventions and their exact conversion (CONVENTIONS.md, "Pixels").
+"""Pixel conventions and their exact conversion (docs/conventions.md, "Pixels").
 
 Internally every image coordinate is OpenCV's: ``(u, v) = (column, row)``, with the origin at
 the centre of the top-left pixel and ``v`` growing downward. Other tools count pixels from 1,

@@ -1,6 +1,6 @@
 """Direct linear transformation (DLT) cameras: projection, fitting, triangulation, decomposition.
 
-A DLT camera is 11 coefficients ``L1..L11`` (CONVENTIONS.md, "Pixels")::
+A DLT camera is 11 coefficients ``L1..L11`` (docs/conventions.md, "Pixels")::
 
     u = (L1 x + L2 y + L3 z + L4) / (L9 x + L10 y + L11 z + 1)
     v = (L5 x + L6 y + L7 z + L8) / (L9 x + L10 y + L11 z + 1)

@@ -67,7 +67,7 @@ def _unit(v, what):
 
 
 def rotation_to_up(up: np.ndarray) -> np.ndarray:
-    """Smallest rotation that takes ``up`` to +z (CONVENTIONS.md, "Lab frame").
+    """Smallest rotation that takes ``up`` to +z (docs/conventions.md, "Lab frame").
 
     Rotation about ``up × z`` by the angle between them; the identity when ``up`` is +z, and a
     half turn about x when ``up`` is -z.

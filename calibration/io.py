@@ -115,7 +115,8 @@ def write_calibration(
     convention: PixelConvention = OPENCV,
     comment: str | None = None,
 ) -> None:
-    """Write ``calibration.toml`` (CONVENTIONS.md, "Files"), atomically, full precision.
+    """Write ``calibration.toml`` (docs/conventions.md, "calibration.toml"), atomically, in
+    full precision.
 
     Parameters
     ----------
@@ -417,7 +418,7 @@ def read_points_csv(
     convention: PixelConvention = OPENCV,
     heights: int | Mapping[str, int] | None = None,
 ) -> tuple[np.ndarray, dict[str, np.ndarray]]:
-    """Read a calibration-object ``POINTS.csv`` (DESIGN.md).
+    """Read a calibration-object ``POINTS.csv`` (docs/conventions.md, "Files").
 
     Columns ``x, y, z`` (mm), then ``<camera>_u, <camera>_v`` per camera; empty/NaN where a
     camera does not see a point.

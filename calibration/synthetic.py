@@ -1,6 +1,6 @@
 """Synthetic camera rigs and wand recordings with exact ground truth (for tests and demos).
 
-The default rig imitates the lab's (REFERENCE.md, "The experiment"): three near-orthogonal
+The default rig imitates the lab's (docs/reference.md, "The experiment"): three near-orthogonal
 cameras named after the plane they image (``xy`` looks down, ``xz`` and ``yz`` look
 horizontally), 512x512 px, focal length ≈ 6000 px, ≈ 40 µm per pixel at the centre of the
 volume, perspective projection. Each camera is perturbed a little (tilt, distance, focal length,

@@ -1,4 +1,4 @@
-"""Body and wing Euler angles, forward and inverse (CONVENTIONS.md, normative).
+"""Body and wing Euler angles, forward and inverse (docs/conventions.md, normative).
 
 All functions take and return radians and unit vectors in lab coordinates (z up), and broadcast
 over leading dimensions: a rotation is ``(..., 3, 3)``, a vector ``(..., 3)``, an angle

@@ -9,7 +9,7 @@ __all__ = ["ReconstructionConfig"]
 
 @dataclass(frozen=True)
 class ReconstructionConfig:
-    """Reconstruction settings; defaults follow REFERENCE.md (the lab's pipeline).
+    """Reconstruction settings; defaults follow the lab's pipeline (docs/reference.md).
 
     Attributes
     ----------

@@ -1,11 +1,11 @@
 """Fly morphology: the constants shared by the simulator, the renderer and the aerodynamics.
 
-Defaults are the constants of the lab's 2015 simulation (REFERENCE.md, "Morphology defaults"),
+Defaults are the constants of the lab's 2015 simulation (docs/reference.md, "Morphology defaults"),
 for *Drosophila melanogaster* carrying the magnetic pin. Lengths in millimetres, masses in
 milligrams, angles in degrees, as in the files; the ``*_si`` helpers convert once.
 
 Frames: body-fixed vectors are given in body coordinates ``(x_b, y_b, z_b)`` relative to the
-body centroid (the state position, CONVENTIONS.md), except the hinge, which the lab gives in
+body centroid (the state position, docs/conventions.md), except the hinge, which the lab gives in
 stroke-plane coordinates ``(f, y_b, n)`` relative to the centre of mass.
 """
 
@@ -26,22 +26,22 @@ class Morphology:
     Attributes
     ----------
     mass_mg : float
-        Total mass, pin included (REFERENCE: 1.1 mg).
+        Total mass, pin included (docs/reference.md: 1.1 mg).
     pitch_inertia_kg_m2 : float
-        Pitch moment of inertia about the centre of mass (REFERENCE: 0.506e-12 kg m²).
+        Pitch moment of inertia about the centre of mass (docs/reference.md: 0.506e-12 kg m²).
     body_length_mm : float
         Head to abdomen tip (2.4 mm).
     thorax_width_mm : float
         (≈ 0.78 mm).
     com_offset_mm : tuple
         Centre of mass relative to the body centroid, body frame: the pin shifts it ≈ 0.2 mm
-        dorsally (REFERENCE).
+        dorsally (docs/reference.md).
     hinge_mm : tuple
         Left wing hinge relative to the centre of mass in stroke-plane coordinates
-        ``(f, y_b, n)``: 0.18 mm anterior, 0.60 mm along the normal (REFERENCE), 0.25 mm to the
-        left (REFERENCE gives no lateral offset: this puts the hinge on the dorsal side of the
-        thorax). The right hinge is its mirror. The lateral offset does not enter the pitch
-        dynamics.
+        ``(f, y_b, n)``: 0.18 mm anterior, 0.60 mm along the normal (docs/reference.md),
+        0.25 mm to the left (the reference gives no lateral offset: this puts the hinge on the
+        dorsal side of the thorax). The right hinge is its mirror. The lateral offset does
+        not enter the pitch dynamics.
     wing_span_mm, wing_chord_mm : float
         Span R (2.5 mm) and maximum chord (0.7 mm) of the elliptical planform.
     leading_edge_fraction : float

@@ -1,4 +1,5 @@
-"""Quasi-steady translational aerodynamics of flapping wings (REFERENCE.md, the paper's Eq. 1-2).
+"""Quasi-steady translational aerodynamics of flapping wings (the paper's Eq. 1-2;
+docs/reference.md, "Quasi-steady aerodynamics").
 
 One model, shared by the simulator and by the analysis of measured kinematics::
 
@@ -46,7 +47,7 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def force_coefficients(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Lift and drag coefficients at angle of attack ``alpha`` (radians, 0..π).
 
-    Checks (REFERENCE.md): ``C_L`` peaks at ≈ 1.805 near 45.6°, ``C_D(0) ≈ 0.393``,
+    Checks (docs/reference.md): ``C_L`` peaks at ≈ 1.805 near 45.6°, ``C_D(0) ≈ 0.393``,
     ``C_D(90°) ≈ 3.461``.
     """
     a = np.degrees(np.asarray(alpha, dtype=float))
@@ -132,7 +133,7 @@ def body_axes_torque(torque: np.ndarray, body_rotation: np.ndarray) -> np.ndarra
     Returns
     -------
     numpy.ndarray, shape (..., 3)
-        ``(roll, pitch, yaw)``, signed like the body angles of CONVENTIONS.md: roll about
+        ``(roll, pitch, yaw)``, signed like the body angles of docs/conventions.md: roll about
         ``x_b`` (positive lifts the left side), pitch about ``-y_b`` (positive nose up), yaw
         about ``z_b``.
     """

@@ -71,7 +71,8 @@ def calibrate_points_file(
     image_size: tuple[int, int] | None = None,
     up: tuple[float, float, float] | None = None,
 ) -> CalibrationJob:
-    """Fit every camera of a ``POINTS.csv`` calibration-object file (DESIGN.md)."""
+    """Fit every camera of a ``POINTS.csv`` calibration-object file (docs/conventions.md,
+    "Files")."""
     height = image_size[1] if image_size is not None else None
     xyz, uv = read_points_csv(path, convention=convention, heights=height)
     sizes = {n: image_size for n in uv} if image_size is not None else None

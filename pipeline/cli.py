@@ -88,7 +88,7 @@ def _convention_options(default_origin: str, default_first: int):
         func = click.option(
             "--pixel-origin", type=click.Choice(["top-left", "bottom-left"]),
             default=default_origin, show_default=True,
-            help="Pixel convention of the input image coordinates (CONVENTIONS.md).",
+            help="Pixel convention of the input image coordinates (docs/conventions.md).",
         )(func)
         return func
 

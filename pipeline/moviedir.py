@@ -1,4 +1,5 @@
-"""Movie directories (CONVENTIONS.md): camera files matched to a calibration, and ``movie.toml``.
+"""Movie directories (docs/conventions.md): camera files matched to a calibration, and
+``movie.toml``.
 
 ::
 
@@ -35,7 +36,7 @@ DEFAULT_PULSE_MS = 5.8
 
 @dataclass(frozen=True)
 class MovieInfo:
-    """The contents of ``movie.toml``, with the defaults of CONVENTIONS.md.
+    """The contents of ``movie.toml``, with the defaults of docs/conventions.md.
 
     Attributes
     ----------

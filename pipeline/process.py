@@ -1,6 +1,6 @@
 """``hullrec process`` on one movie: stream frames → 12-DOF kinematics → analysis → report.
 
-Writes ``OUT/MOVIE/kinematics.csv`` (CONVENTIONS.md columns, then extra columns: per-part
+Writes ``OUT/MOVIE/kinematics.csv`` (docs/conventions.md columns, then extra columns: per-part
 quality, voxel counts and the frame status), the analysis (``wingbeats.csv``,
 ``summary.json``, with the perturbation onset from ``movie.toml``), ``report.png``, and last
 ``OUT/MOVIE/reconstruction.json`` (settings, segmentation levels, hinges, spans, filled and

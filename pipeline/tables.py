@@ -1,4 +1,4 @@
-"""The kinematics table of CONVENTIONS.md: column names, order, units and angle ranges."""
+"""The kinematics table of docs/conventions.md: column names, order, units and angle ranges."""
 
 from __future__ import annotations
 
@@ -14,7 +14,7 @@ KINEMATICS_COLUMNS = (
     "right_stroke_deg", "right_deviation_deg", "right_pitch_deg",
 )  # fmt: skip
 
-#: The columns every ``wingbeats.csv`` starts with (CONVENTIONS.md), in this order.
+#: The columns every ``wingbeats.csv`` starts with (docs/conventions.md), in this order.
 WINGBEATS_COLUMNS = (
     "beat", "t_ms", "phi_front_deg", "phi_back_deg", "delta_phi_front_deg", "body_pitch_deg",
     "body_pitch_rate_deg_s", "pitch_torque_nNm",
@@ -37,7 +37,7 @@ def kinematics_table(
     right_rad: np.ndarray,
     extra: dict[str, np.ndarray] | None = None,
 ) -> pd.DataFrame:
-    """Build a kinematics table in CONVENTIONS.md order, units and ranges.
+    """Build a kinematics table in docs/conventions.md order, units and ranges.
 
     Parameters
     ----------

@@ -1,6 +1,6 @@
 """Analysis of one movie's kinematics: wingbeats, aerodynamic torque, timing, controller fit.
 
-Works on a ``kinematics.csv`` table (CONVENTIONS.md) from hullrec or any other tracker, and
+Works on a ``kinematics.csv`` table (docs/conventions.md) from hullrec or any other tracker, and
 on the simulator's ``truth.csv``.
 """
 

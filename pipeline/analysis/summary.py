@@ -1,4 +1,4 @@
-"""One movie's analysis: wingbeats table and summary (CONVENTIONS.md ``wingbeats.csv``,
+"""One movie's analysis: wingbeats table and summary (docs/conventions.md ``wingbeats.csv``,
 ``summary.json``)."""
 
 from __future__ import annotations
@@ -31,7 +31,7 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     Parameters
     ----------
     table : pandas.DataFrame
-        CONVENTIONS.md columns (``frame`` and the 12 DOF; ``t_ms`` is recomputed from
+        docs/conventions.md columns (``frame`` and the 12 DOF; ``t_ms`` is recomputed from
         ``fps`` and ``onset_frame``). A ``body_pitch_continuous_deg`` column, when present, is
         used for the pitch (it continues past ±90°).
     fps, onset_frame :

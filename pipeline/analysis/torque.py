@@ -1,6 +1,6 @@
 """Quasi-steady aerodynamic torque from measured 12-DOF kinematics (the simulator's model).
 
-Per frame, each wing's span and chord come from its angles (CONVENTIONS.md), the wing tip's
+Per frame, each wing's span and chord come from its angles (docs/conventions.md), the wing tip's
 velocity from the time derivative of its position (body translation, body rotation and wing
 motion together), and :func:`pipeline.aero.wing_load` gives force and torque about the
 centre of mass; the sum of both wings is expressed about the body axes.
@@ -26,7 +26,7 @@ def quasi_steady_torque(table: pd.DataFrame, fps: float,
     Parameters
     ----------
     table : pandas.DataFrame
-        A kinematics table (CONVENTIONS.md columns; mm and degrees).
+        A kinematics table (docs/conventions.md columns; mm and degrees).
     fps : float
     morphology : Morphology, optional
         Wing size, hinges and centre of mass relative to the body centroid.

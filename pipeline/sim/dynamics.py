@@ -1,7 +1,7 @@
 """Planar flight dynamics of a fly under pitch control (the paper's "Numerical Simulation").
 
 Newton-Euler equations for forward (x), vertical (z) and pitch motion of a rigid body driven by
-two wings with the simplified kinematics of CONVENTIONS.md and the quasi-steady aerodynamics of
+two wings with the simplified kinematics of docs/conventions.md and the quasi-steady aerodynamics of
 :mod:`pipeline.aero`; gravity along -z; an external pitch-torque pulse; the front stroke angle
 as the only control input (φ0 and φm move together so that φ_back stays fixed)::
 
@@ -53,11 +53,11 @@ PHI_FRONT_GAP_DEG = 20.0
 
 @dataclass(frozen=True)
 class WingStroke:
-    """Simplified wing kinematics (Chang & Wang 2014; CONVENTIONS.md), both wings alike.
+    """Simplified wing kinematics (Chang & Wang 2014; docs/conventions.md), both wings alike.
 
     ``φ(t) = φ0 + φm asin(K sin ωt')/asin K``, ``η(t) = η0 + ηm tanh(C sin(ωt' + δη))/tanh C``,
     ``θ(t) = θ0 + θm cos(2ωt' + δθ)`` with ``ωt' = ωt + phase`` and ``φ0 ∓ φm`` the front and
-    back stroke angles. Defaults: REFERENCE.md (the lab's dynamical simulation).
+    back stroke angles. Defaults: the lab's dynamical simulation (docs/reference.md).
     """
 
     phi_front_deg: float = 20.0

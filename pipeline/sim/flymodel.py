@@ -1,6 +1,6 @@
 """A 3D fly for the renderer: body (head, thorax, abdomen), pin, optional legs, two wings.
 
-Parts are trimesh meshes in local frames, posed by the 12-DOF state of CONVENTIONS.md:
+Parts are trimesh meshes in local frames, posed by the 12-DOF state of docs/conventions.md:
 
 - body parts and legs in body coordinates, relative to the body centroid (the state position:
   the centroid of head + thorax + abdomen, without wings, pin or legs);
@@ -40,7 +40,7 @@ _LEGS = [  # (root x, root y) on the ventral thorax, direction (x, y, z) in body
 
 @dataclass(frozen=True, eq=False)
 class FlyState:
-    """The 12 degrees of freedom of one frame (CONVENTIONS.md), mm and radians.
+    """The 12 degrees of freedom of one frame (docs/conventions.md), mm and radians.
 
     Attributes
     ----------

@@ -174,7 +174,7 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
             "com_x_mm": np.interp(t_frames, t_sim, result.x) * 1e3,
             "com_z_mm": np.interp(t_frames, t_sim, result.z) * 1e3,
             # the simulator's planar pitch, continuous past ±90° (body_pitch_deg follows
-            # CONVENTIONS.md: asin(x_b·z), with yaw and roll turning by 180° beyond 90°)
+            # docs/conventions.md: asin(x_b·z), with yaw and roll turning by 180° beyond 90°)
             "body_pitch_continuous_deg": np.degrees(states.body[:, 1]),
         }
         body = np.column_stack(body_angles(body_rotation(*states.body.T)))

@@ -17,7 +17,7 @@ H = 480
 
 
 def test_table_of_conventions():
-    """CONVENTIONS.md: u, v of the OpenCV pixel (col, row) = (3, 5) in an image of height H."""
+    """docs/conventions.md: u, v of the OpenCV pixel (col, row) = (3, 5) in an image of height H."""
     col_row = np.array([[3.0, 5.0]])
     expected = {
         ("top-left", 0): (3, 5),

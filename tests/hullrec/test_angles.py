@@ -1,4 +1,4 @@
-"""CONVENTIONS.md angle definitions: forward formulas, inverse, and the stated special cases."""
+"""The angle definitions of docs/conventions.md: forward formulas, inverse, special cases."""
 
 import numpy as np
 import pytest

@@ -1,4 +1,4 @@
-"""The quasi-steady model: coefficients, force directions, torque arm, REFERENCE sanity checks."""
+"""The quasi-steady model: coefficients, force directions, torque arm, reference sanity checks."""
 
 import numpy as np
 import pytest
@@ -64,7 +64,8 @@ def test_body_axes_torque_signs():
 
 
 def test_reference_sanity_checks():
-    """REFERENCE.md: at 45° pitch, mean lift ≈ 1.0 weight; ≈ -0.15 nN·m per degree of φ_front."""
+    """docs/reference.md: at 45° pitch, mean lift ≈ 1.0 weight; ≈ -0.15 nN·m per degree of
+    φ_front."""
     m = Morphology()
     s = WingStroke()
     weight = m.mass_mg * 1e-6 * m.gravity
