@@ -22,7 +22,8 @@ import pandas as pd
 from .analysis.summary import analyze_table, pitch_series
 from .analysis.torque import quasi_steady_torque
 from .analysis.wingbeats import find_wingbeats
-from .process import process_movie
+from .batch import process_one
+from .errors import InputError
 
 __all__ = ["PAPER_SPREAD", "ClosedLoop", "closed_loop", "compare_fit"]
 
@@ -97,7 +98,14 @@ def closed_loop(movie: str | Path, out_root: str | Path) -> ClosedLoop:
     movie : path
         A ``hullrec generate`` movie directory (``truth.csv``, ``truth.json``).
     out_root : path
-        ``hullrec process`` output root (``OUT/MOVIE/kinematics.csv`` is written there).
+        ``hullrec process`` output root: the movie is reconstructed into ``OUT/MOVIE/``
+        unless that folder already holds its complete, current outputs (as
+        ``hullrec process`` would skip it).
+
+    Raises
+    ------
+    InputError
+        The movie could not be reconstructed.
     """
     movie = Path(movie)
     info = json.loads((movie / "truth.json").read_text())
@@ -107,11 +115,14 @@ def closed_loop(movie: str | Path, out_root: str | Path) -> ClosedLoop:
                          f"({ctrl['mode']}), not a continuous PI")
     true_gains = {k: float(ctrl[v]) for k, v in _TRUE_KEYS.items()}
     fps, onset = float(info["fps"]), int(info["onset_frame"])
-    res = process_movie(movie, out_root)
-    kin = pd.read_csv(res.out_dir / "kinematics.csv")
+    outcome = process_one(movie, Path(out_root))
+    if outcome.status == "failed":
+        raise InputError(outcome.message)
+    kin_csv = Path(out_root) / movie.name / "kinematics.csv"
+    kin = pd.read_csv(kin_csv)
     truth = pd.read_csv(movie / "truth.csv")
-    _, rec = analyze_table(kin, fps, onset, name=str(res.out_dir / "kinematics.csv"))
-    # the truth's pitch as a tracker would report it (asin, CONVENTIONS.md), so that both
+    _, rec = analyze_table(kin, fps, onset, name=str(kin_csv))
+    # the truth's pitch as a tracker would report it (asin, docs/conventions.md), so that both
     # analyses read the same quantity
     _, ref = analyze_table(truth.drop(columns="body_pitch_continuous_deg", errors="ignore"),
                            fps, onset, name=str(movie / "truth.csv"))

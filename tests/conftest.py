@@ -1,6 +1,12 @@
-"""Shared fixtures: one seeded generator, the lab-like rig, the shared real-data folder."""
+"""Shared fixtures: one seeded generator, the lab-like rig, the shared real-data folder, the
+command line run with every optional extra hidden, and the sample movie processed once."""
 
+import json
+import os
+import subprocess
+import sys
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -24,7 +30,93 @@ def rig():
 
 @pytest.fixture
 def shared_data():
-    """``../shared/data`` next to the checkout; the test is skipped when it is absent."""
+    """Optional real data in a ``shared/data`` folder beside the checkout (a Phantom .cine, a
+    flydra calibration, real backgrounds); the test is skipped when it is absent."""
     if not SHARED_DATA.is_dir():
         pytest.skip(f"shared test data not found at {SHARED_DATA}")
     return SHARED_DATA
+
+
+#: Top-level modules that only the optional extras install.
+OPTIONAL_MODULES = ("pims", "dask", "distributed", "pytest", "_pytest", "hypothesis")
+
+_BLOCKER = f"""
+import importlib.abc, sys
+class _HideExtras(importlib.abc.MetaPathFinder):
+    def find_spec(self, name, path=None, target=None):
+        if name.split(".")[0] in {OPTIONAL_MODULES!r}:
+            raise ImportError(f"No module named {{name!r}} (hidden: optional extra)")
+for _m in [m for m in sys.modules if m.split(".")[0] in {OPTIONAL_MODULES!r}]:
+    del sys.modules[_m]
+sys.meta_path.insert(0, _HideExtras())
+"""
+
+_MAIN = _BLOCKER + """
+sys.argv = ["hullrec", *sys.argv[1:]]
+from pipeline.cli import main
+main()
+"""
+
+_MANY = _BLOCKER + f"""
+import json
+from click.testing import CliRunner
+from pipeline.cli import cli
+hidden = []
+for m in {OPTIONAL_MODULES!r}:
+    try:
+        __import__(m)
+    except ImportError:
+        hidden.append(m)
+runs = []
+for args in json.loads(sys.argv[1]):
+    r = CliRunner().invoke(cli, args)
+    runs.append({{"args": args, "exit_code": r.exit_code, "output": r.output,
+                  "exception": None if r.exception is None or isinstance(r.exception, SystemExit)
+                  else repr(r.exception)}})
+print(json.dumps({{"hidden": hidden, "runs": runs}}))
+"""
+
+
+def _env() -> dict:
+    env = dict(os.environ)
+    env.pop("PYTHONPATH", None)  # the package as installed, not a source tree by accident
+    return env
+
+
+def run_hullrec(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
+    """``hullrec ARGS`` (the console script's entry point) with the extras hidden."""
+    return subprocess.run([sys.executable, "-c", _MAIN, *map(str, args)], cwd=cwd, env=_env(),
+                          capture_output=True, text=True, timeout=600)
+
+
+def invoke_many(commands: list[list[str]], cwd: Path) -> dict:
+    """Several ``hullrec`` invocations in one subprocess with the extras hidden.
+
+    Returns ``{"hidden": [modules that failed to import], "runs": [{"args", "exit_code",
+    "output", "exception"}, ...]}``.
+    """
+    proc = subprocess.run([sys.executable, "-c", _MANY, json.dumps(commands)], cwd=cwd,
+                          env=_env(), capture_output=True, text=True, timeout=600)
+    if proc.returncode != 0:
+        raise RuntimeError(f"the CLI subprocess failed:\n{proc.stderr}")
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "pitch-up"
+
+
+@pytest.fixture(scope="session")
+def without_extras():
+    """The command line with pims, Dask and the test tools hidden: ``.run(args, cwd)`` (the
+    console script's entry point, a ``CompletedProcess``) and ``.invoke_many(commands, cwd)``
+    (many invocations in one subprocess); ``.modules``, the hidden modules."""
+    return SimpleNamespace(run=run_hullrec, invoke_many=invoke_many, modules=OPTIONAL_MODULES)
+
+
+@pytest.fixture(scope="session")
+def sample_outputs(tmp_path_factory, without_extras):
+    """``hullrec process sample_data/pitch-up -o OUT`` run once, as a user with a core install
+    would (extras hidden): OUT, and the finished process."""
+    out = tmp_path_factory.mktemp("sample-run") / "out"
+    proc = without_extras.run(["process", SAMPLE, "-o", out], cwd=out.parent)
+    return SimpleNamespace(out=out, movie=out / SAMPLE.name, proc=proc)

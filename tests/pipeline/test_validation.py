@@ -24,8 +24,11 @@ def _check(r):
     assert abs(r.correction_error_ms) <= 2.0
 
 
-def test_closed_loop_on_the_sample_movie(tmp_path):
-    r = closed_loop(SAMPLE, tmp_path)
+def test_closed_loop_on_the_sample_movie(sample_outputs):
+    # the sample as `hullrec process` reconstructed it: its outputs are current, so reused
+    stamp = (sample_outputs.movie / "kinematics.csv").stat().st_mtime_ns
+    r = closed_loop(SAMPLE, sample_outputs.out)
+    assert (sample_outputs.movie / "kinematics.csv").stat().st_mtime_ns == stamp
     assert r.true_gains == {"K_i": 0.3, "K_p_ms": 7.0, "delta_T_ms": 6.0}
     _check(r)
     assert r.torque_error_fraction <= 0.10
