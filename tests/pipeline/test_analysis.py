@@ -79,11 +79,12 @@ def test_front_stroke_angle_is_read_at_its_flip():
 
 
 def test_closed_loop_on_truth_with_other_gains(tmp_path):
-    # a fly with gains far from the paper's means; only its truth.csv is used (tiny images)
+    # a fly with gains far from the paper's means; only its truth.csv is used (tiny images,
+    # a pulse given rather than searched for)
     ctrl = Controller(k_i=0.5, k_p_ms=10.0, delay_ms=4.0)
     movie = generate_movie(tmp_path / "m", GenerateOptions(
-        scenario="pitch-down", controller=ctrl, seed=5, image_size=(48, 48), mm_per_px=0.3),
-        progress=False)
+        scenario="pitch-down", controller=ctrl, seed=5, image_size=(48, 48), mm_per_px=0.3,
+        pulse_accel=-1.3e4), progress=False)
     _, s = analyze_table(pd.read_csv(movie / "truth.csv"), 8000.0,
                          json.loads((movie / "truth.json").read_text())["onset_frame"])
     cmp = compare_fit(s["controller"], {"K_i": 0.5, "K_p_ms": 10.0, "delta_T_ms": 4.0})

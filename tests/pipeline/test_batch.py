@@ -14,15 +14,17 @@ from pipeline.errors import InputError
 from pipeline.sim.generate import GenerateOptions, generate_movie
 
 #: lighter per-movie set-up: these tests are about the batch, not the accuracy
-FAST = ReconstructionConfig(background_frames=16, hinge_frames=6)
+FAST = ReconstructionConfig(background_frames=8, hinge_frames=4)
 
 
 @pytest.fixture(scope="module")
 def experiment(tmp_path_factory):
     root = tmp_path_factory.mktemp("exp")
     movie = root / "day1" / "fly1"
-    generate_movie(movie, GenerateOptions(scenario="pitch-up", frames=72, seed=9,
-                                          image_size=(200, 200)), progress=False)
+    # a given pulse (no search for the one giving the scenario's deflection)
+    generate_movie(movie, GenerateOptions(scenario="pitch-up", frames=48, seed=9,
+                                          image_size=(160, 160), mm_per_px=0.05,
+                                          pulse_accel=7e3), progress=False)
     shutil.copytree(movie, root / "day1" / "fly2")
     bad = root / "day2" / "fly3"
     bad.mkdir(parents=True)
@@ -39,34 +41,42 @@ def test_find_movies(experiment, tmp_path):
         find_movies([tmp_path])
 
 
-def test_batch_isolates_failures_and_resumes(experiment, tmp_path):
-    out = tmp_path / "out"
-    first = {o.movie.name: o for o in process_all([experiment], out, config=FAST)}
-    assert first["fly1"].status == "done" and first["fly2"].status == "done"
-    assert first["fly3"].status == "failed" and "yz.avi" in first["fly3"].message
-    summary = pd.read_csv(out / "batch_summary.csv")
-    assert list(summary.status) == ["done", "done", "failed"]
-    assert not (out / "fly3").exists()
-    # a second run skips what is complete and current ...
-    again = {o.movie.name: o.status for o in process_all([experiment], out, config=FAST)}
-    assert again == {"fly1": "skipped", "fly2": "skipped", "fly3": "failed"}
-    # ... and redoes a movie whose inputs changed
-    movie_toml = experiment / "day1" / "fly2" / "movie.toml"
-    movie_toml.write_text(movie_toml.read_text() + "\n# edited\n")
-    third = {o.movie.name: o.status for o in process_all([experiment], out, config=FAST)}
-    assert third["fly1"] == "skipped" and third["fly2"] == "done"
-    # ... and one whose outputs are incomplete
-    (out / "fly1" / "summary.json").unlink()
-    fourth = {o.movie.name: o.status for o in process_all([experiment], out, config=FAST)}
-    assert fourth["fly1"] == "done" and fourth["fly2"] == "skipped"
-    assert (out / "fly1" / "summary.json").exists()
+@pytest.fixture(scope="module")
+def first_run(experiment, tmp_path_factory):
+    """The whole experiment processed once, serially: (outcomes by movie, OUT)."""
+    out = tmp_path_factory.mktemp("serial")
+    return {o.movie.name: o for o in process_all([experiment], out, config=FAST)}, out
 
 
 @pytest.fixture(scope="module")
-def serial(experiment, tmp_path_factory):
-    out = tmp_path_factory.mktemp("serial")
-    process_all([experiment / "day1"], out, config=FAST)
-    return out
+def serial(first_run):
+    return first_run[1]
+
+
+def test_batch_isolates_failures_and_resumes(experiment, first_run, tmp_path):
+    first, done = first_run
+    assert first["fly1"].status == "done" and first["fly2"].status == "done"
+    assert first["fly3"].status == "failed" and "yz.avi" in first["fly3"].message
+    summary = pd.read_csv(done / "batch_summary.csv")
+    assert list(summary.status) == ["done", "done", "failed"]
+    assert not (done / "fly3").exists()
+    # resumed on copies (file times kept), so that the other tests keep the first run
+    exp, out = tmp_path / "exp", tmp_path / "out"
+    shutil.copytree(experiment, exp)
+    shutil.copytree(done, out)
+    # a second run skips what is complete and current ...
+    again = {o.movie.name: o.status for o in process_all([exp], out, config=FAST)}
+    assert again == {"fly1": "skipped", "fly2": "skipped", "fly3": "failed"}
+    # ... and redoes a movie whose inputs changed
+    movie_toml = exp / "day1" / "fly2" / "movie.toml"
+    movie_toml.write_text(movie_toml.read_text() + "\n# edited\n")
+    third = {o.movie.name: o.status for o in process_all([exp], out, config=FAST)}
+    assert third["fly1"] == "skipped" and third["fly2"] == "done"
+    # ... and one whose outputs are incomplete
+    (out / "fly1" / "summary.json").unlink()
+    fourth = {o.movie.name: o.status for o in process_all([exp], out, config=FAST)}
+    assert fourth["fly1"] == "done" and fourth["fly2"] == "skipped"
+    assert (out / "fly1" / "summary.json").exists()
 
 
 def _same_kinematics(a, b):
@@ -88,13 +98,14 @@ def test_batch_writes_analysis_reports_and_experiment_summary(serial):
         d = serial / name
         assert (d / "report.png").stat().st_size > 10_000
         s = json.loads((d / "summary.json").read_text())
-        # 9 ms of movie: too few wingbeats for the analysis, which says so
+        # 6 ms of movie: too few wingbeats for the analysis, which says so
         assert s["controller"] is None and "wingbeats" in s["controller_reason"]
     table = pd.read_csv(serial / "experiment_summary.csv")
     assert list(table.movie) == ["fly1", "fly2", "mean", "sd"]
     assert (serial / "experiment_summary.png").exists()
 
 
+@pytest.mark.slow
 def test_dask_cluster_gives_the_local_results(experiment, serial, tmp_path):
     distributed = pytest.importorskip("distributed")
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,

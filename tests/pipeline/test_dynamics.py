@@ -59,24 +59,29 @@ def test_hover_stays_level_under_pi():
 
 
 @pytest.fixture(scope="module")
-def fig7():
-    """One pulse (≈ 25° under PI), four controllers, 300 ms."""
+def fig7_pi():
+    """One pulse (≈ 25° under PI, 60 ms search window) and the PI flight over 300 ms."""
     base = FlightConfig(settle_ms=30, end_ms=300, pulse=Pulse(0.0, 0.0, 5.0))
-    accel, _pi = pulse_for_deflection(replace(base, end_ms=60), 25.0)
-    base = replace(base, pulse=replace(base.pulse, accel_rad_s2=accel))
-    out = {}
-    for kind in ("pi", "p", "i", "none"):
-        out[kind] = simulate(replace(base, controller=Controller(kind)))
-    return out
+    accel, pi = pulse_for_deflection(base, 25.0)
+    return replace(base, pulse=replace(base.pulse, accel_rad_s2=accel)), pi
 
 
-def test_fig7_pi_corrects(fig7):
-    m = correction_metrics(fig7["pi"])
+@pytest.fixture(scope="module")
+def fig7(fig7_pi):
+    """The four controllers of the paper's Fig. 7 after the same pulse, 300 ms."""
+    base, pi = fig7_pi
+    return {"pi": pi, **{kind: simulate(replace(base, controller=Controller(kind)))
+                         for kind in ("p", "i", "none")}}
+
+
+def test_fig7_pi_corrects(fig7_pi):
+    _, r = fig7_pi
+    assert r.config.controller == Controller("pi") and r.t[-1] == pytest.approx(0.3)
+    m = correction_metrics(r)
     assert m["max_deflection_deg"] == pytest.approx(25, abs=1)
     assert 20 <= m["correction_time_ms"] <= 45
     assert m["final_error_deg"] < 2.0
     assert m["altitude_change_mm"] > -10
-    r = fig7["pi"]
     # wingbeat-mean pitch error (4 ms running mean removes the 250 Hz ripple of ±0.6°)
     n = round(float(4e-3 / np.median(np.diff(r.t))))
     d = np.convolve(np.degrees(r.pitch) - 45.0, np.ones(n) / n, mode="same")
@@ -87,6 +92,7 @@ def test_fig7_pi_corrects(fig7):
     assert np.max(np.abs(d[(r.t * 1e3 >= 200) & after])) < 2.0
 
 
+@pytest.mark.slow
 def test_fig7_other_controllers_fail(fig7):
     pi, p = correction_metrics(fig7["pi"]), correction_metrics(fig7["p"])
     assert p["correction_time_ms"] > 1.5 * pi["correction_time_ms"]  # P: slower oscillation

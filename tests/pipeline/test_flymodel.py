@@ -73,8 +73,9 @@ def test_wings_pin_and_hinges(model):
     assert area == pytest.approx(m.wing_area_mm2, rel=0.01)
     assert m.wing_area_mm2 == pytest.approx(1.374, abs=0.001)
     assert np.ptp(v[:, 0]) == pytest.approx(m.wing_span_mm)
-    # hinges sit at the dorsal thorax surface: REFERENCE's hinge offset puts them about
-    # 0.1 mm above the thorax ellipsoid (lowered to align the body's long axis with x_b)
+    # hinges sit at the dorsal thorax surface: the reference hinge offset (docs/reference.md)
+    # puts them about 0.1 mm above the thorax ellipsoid (lowered to align the body's long axis
+    # with x_b)
     for side in ("left", "right"):
         h = model.hinge_body(side)
         assert model.inside_body((0.8 * h)[None])[0]
@@ -87,10 +88,14 @@ def test_wings_pin_and_hinges(model):
 def test_body_long_axis_is_x_b():
     """x_b is the long principal axis of the body volume (what a reconstruction measures)."""
     step = 0.01
-    g = np.stack(np.meshgrid(*[np.arange(-1.5, 1.5, step)] * 3, indexing="ij"), -1)
-    g = g.reshape(-1, 3)
+    x = np.arange(-1.5, 1.5, step)
+    y, z = x[np.abs(x) <= 0.5], x[np.abs(x - 0.05) <= 0.65]  # the grid about the body only
+    g = np.stack(np.meshgrid(x, y, z, indexing="ij"), -1).reshape(-1, 3)
     model = FlyModel()
     p = g[model.inside_body(g)]
+    # no point of the body was left out: it keeps two steps clear of the grid's edges
+    lo, hi = np.array([x[0], y[0], z[0]]), np.array([x[-1], y[-1], z[-1]])
+    assert np.all(p.min(0) > lo + 2 * step) and np.all(p.max(0) < hi - 2 * step)
     assert np.linalg.norm(p.mean(0)) < 1e-3  # the state position is the body centroid
     q = p - p.mean(0)
     _, v = np.linalg.eigh(q.T @ q)

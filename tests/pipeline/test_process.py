@@ -1,12 +1,20 @@
-"""End to end: generated movies → ``hullrec process`` → kinematics against the exact truth."""
+"""End to end: movies → ``hullrec process`` → kinematics against the exact truth.
+
+The default set checks the bundled sample movie as ``hullrec process`` made it (one run,
+shared with the other tests: ``sample_outputs`` in tests/conftest.py); ``-m slow`` adds a
+generated 256 × 256 movie and the five scenarios at full size.
+"""
 
 import json
+import tomllib
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+from hullrec.config import ReconstructionConfig
 from hullrec.segment import estimate_background
 from pipeline.accuracy import ACCURACY_FLOORS, accuracy
 from pipeline.cli import cli
@@ -14,6 +22,40 @@ from pipeline.movies import FrameWriter, VideoReader
 from pipeline.process import process_movie
 from pipeline.sim.generate import GenerateOptions, generate_movie
 from pipeline.tables import KINEMATICS_COLUMNS
+
+SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "pitch-up"
+
+#: lighter per-movie set-up for the tests about frames and errors, not accuracy
+FAST = ReconstructionConfig(background_frames=16, hinge_frames=4)
+
+
+def _check_conventions(table: pd.DataFrame, out_dir: Path, movie: Path) -> None:
+    meta = tomllib.loads((movie / "movie.toml").read_text())
+    n = len(pd.read_csv(movie / "truth.csv"))
+    assert tuple(table.columns[:14]) == KINEMATICS_COLUMNS
+    assert len(table) == n
+    np.testing.assert_allclose(table.t_ms,
+                               1000 * (table.frame - meta["onset_frame"]) / meta["fps"])
+    for side in ("left", "right"):
+        eta = table[f"{side}_pitch_deg"].dropna()
+        assert ((eta > 0) & (eta < 180)).all()  # leading edge dorsal
+    info = json.loads((out_dir / "reconstruction.json").read_text())
+    assert info["frames"] == n and set(info["hinges_body_mm"]) == {"left", "right"}
+
+
+def _check_accuracy(table: pd.DataFrame, movie: Path) -> None:
+    acc = accuracy(table, pd.read_csv(movie / "truth.csv"))
+    failed = {k: round(acc[k], 2) for k, f in ACCURACY_FLOORS.items() if not acc[k] <= f}
+    assert not failed
+
+
+def test_sample_outputs_follow_conventions(sample_outputs):
+    table = pd.read_csv(sample_outputs.movie / "kinematics.csv")
+    _check_conventions(table, sample_outputs.movie, SAMPLE)
+
+
+def test_sample_accuracy_within_the_floors(sample_outputs):
+    _check_accuracy(pd.read_csv(sample_outputs.movie / "kinematics.csv"), SAMPLE)
 
 
 @pytest.fixture(scope="module")
@@ -32,53 +74,43 @@ def processed(small_movie, tmp_path_factory):
     return res, pd.read_csv(res.out_dir / "kinematics.csv")
 
 
-def test_outputs_follow_conventions(processed, small_movie):
+@pytest.mark.slow
+def test_generated_movie_follows_conventions_within_the_floors(processed, small_movie):
     res, table = processed
-    assert tuple(table.columns[:14]) == KINEMATICS_COLUMNS
-    assert len(table) == 160
-    np.testing.assert_allclose(table.t_ms, 1000 * (table.frame - 40) / 8000)
-    for side in ("left", "right"):
-        eta = table[f"{side}_pitch_deg"].dropna()
-        assert ((eta > 0) & (eta < 180)).all()  # leading edge dorsal
-    info = json.loads((res.out_dir / "reconstruction.json").read_text())
-    assert info["frames"] == 160 and set(info["hinges_body_mm"]) == {"left", "right"}
+    _check_conventions(table, res.out_dir, small_movie)
+    _check_accuracy(table, small_movie)
 
 
-def test_accuracy_within_the_floors(processed, small_movie):
-    _, table = processed
-    acc = accuracy(table, pd.read_csv(small_movie / "truth.csv"))
-    for key, floor in ACCURACY_FLOORS.items():
-        assert acc[key] <= floor, (key, acc[key])
-
-
-def test_fly_out_of_view_gives_nan_rows(small_movie, tmp_path):
+def test_fly_out_of_view_gives_nan_rows(tmp_path):
     movie = tmp_path / "gone"
     movie.mkdir()
-    for f in ("calibration.toml", "movie.toml", "xz.avi", "yz.avi"):
-        (movie / f).write_bytes((small_movie / f).read_bytes())
-    with VideoReader(small_movie / "xy.avi") as r:
-        frames = [r.read(i) for i in range(len(r))]
-    # the fly is gone from this camera: background only
-    empty = np.clip(estimate_background(np.stack(frames[::4])), 0, 255).astype(np.uint8)
-    with FrameWriter(movie / "xy.avi") as w:
-        for i, f in enumerate(frames):
-            w.write(empty if 60 <= i < 80 else f)
-    res = process_movie(movie, tmp_path / "out", export_hull=True)
+    for f in ("calibration.toml", "movie.toml"):
+        (movie / f).write_bytes((SAMPLE / f).read_bytes())
+    for cam in ("xy", "xz", "yz"):  # the sample's first 120 frames
+        with VideoReader(SAMPLE / f"{cam}.avi") as r:
+            frames = [r.read(i) for i in range(120)]
+        if cam == "xy":  # the fly is gone from this camera: background only
+            empty = np.clip(estimate_background(np.stack(frames[::4])), 0, 255)
+            frames[60:80] = [empty.astype(np.uint8)] * 20
+        with FrameWriter(movie / f"{cam}.avi") as w:
+            for f in frames:
+                w.write(f)
+    res = process_movie(movie, tmp_path / "out", config=FAST, export_hull=True)
     table = pd.read_csv(res.out_dir / "kinematics.csv")
     assert table.loc[60:79, "x_mm"].isna().all()
     hulls = sorted((res.out_dir / "hull").glob("*.npz"))
-    assert len(hulls) == 140  # every frame but the 20 without a fly
+    assert len(hulls) == 100  # every frame but the 20 without a fly
     assert not (res.out_dir / ".hull.partial").exists()
     assert (table.loc[60:79, "status"] == "no-fly").all()
     assert table.loc[100:, "body_pitch_deg"].notna().all()
 
 
-def test_cli_process_and_bad_input(small_movie, tmp_path):
+def test_cli_process_and_bad_input(tmp_path):
     runner = CliRunner()
     bad = tmp_path / "bad"
     bad.mkdir()
     for f in ("calibration.toml", "movie.toml", "xy.avi", "xz.avi"):
-        (bad / f).write_bytes((small_movie / f).read_bytes())
+        (bad / f).write_bytes((SAMPLE / f).read_bytes())
     r = runner.invoke(cli, ["process", str(bad), "-o", str(tmp_path / "out")])
     assert r.exit_code == 1
     assert "no movie file for camera 'yz'" in r.output
@@ -86,13 +118,13 @@ def test_cli_process_and_bad_input(small_movie, tmp_path):
 
     blank = tmp_path / "blank"
     blank.mkdir()
-    for f in ("calibration.toml", "movie.toml"):
-        (blank / f).write_bytes((small_movie / f).read_bytes())
+    (blank / "calibration.toml").write_bytes((SAMPLE / "calibration.toml").read_bytes())
+    (blank / "movie.toml").write_text("fps = 8000.0\nonset_frame = 10\n")
     rng = np.random.default_rng(3)
     for cam in ("xy", "xz", "yz"):
         with FrameWriter(blank / f"{cam}.avi") as w:
             for _ in range(50):
-                w.write((200 + rng.integers(0, 3, (256, 256))).astype(np.uint8))
+                w.write((200 + rng.integers(0, 3, (160, 160))).astype(np.uint8))
     r = runner.invoke(cli, ["process", str(blank), "-o", str(tmp_path / "out")])
     assert r.exit_code == 1 and "no fly in view" in r.output
     assert not (tmp_path / "out" / "blank").exists()
@@ -106,20 +138,17 @@ def test_scenarios_full_size(scenario, tmp_path):
     movie = tmp_path / scenario
     generate_movie(movie, GenerateOptions(scenario=scenario, seed=11), progress=False)
     res = process_movie(movie, tmp_path / "out")
-    acc = accuracy(pd.read_csv(res.out_dir / "kinematics.csv"),
-                   pd.read_csv(movie / "truth.csv"))
-    failed = {k: round(acc[k], 2) for k, f in ACCURACY_FLOORS.items() if not acc[k] <= f}
-    assert not failed
+    _check_accuracy(pd.read_csv(res.out_dir / "kinematics.csv"), movie)
 
 
-def test_carve_equals_exhaustive_carve_on_a_fly(small_movie):
+def test_carve_equals_exhaustive_carve_on_a_fly():
     """Thin wings included: the coarse-to-fine carve loses no voxel of the exhaustive one."""
     import hullrec.carve as hc
     from hullrec.reconstruct import fit_reconstructor, locate_fly
     from pipeline.moviedir import open_movie
 
-    with open_movie(small_movie) as m:
-        rec = fit_reconstructor(m.calibration, m.sample(16)[1])
+    with open_movie(SAMPLE) as m:
+        rec = fit_reconstructor(m.calibration, m.sample(16)[1], FAST)
         for i in (3, 50):
             frames = m.read(i)
             centre, _ = locate_fly(rec.projections, frames, rec.segmenters)
