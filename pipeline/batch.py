@@ -25,6 +25,8 @@ log = logging.getLogger(__name__)
 
 #: How long ``--scheduler`` waits for the Dask scheduler to answer.
 CONNECT_TIMEOUT = "20s"
+#: Where the traceback of a movie's unexpected error is written: ``OUT/logs/NAME.traceback.txt``.
+LOG_DIR = "logs"
 
 
 def find_movies(paths) -> list[Path]:
@@ -80,6 +82,21 @@ def _limit_threads() -> None:
         os.environ[var] = "1"
 
 
+def _unexpected(exc: BaseException, trace: Path) -> str:
+    """One line for an unexpected error; its traceback goes to ``trace`` (if writable)."""
+    import traceback
+
+    first = (str(exc).splitlines() or [""])[0]
+    msg = f"unexpected error ({type(exc).__name__}: {first})" if first else \
+        f"unexpected error ({type(exc).__name__})"
+    try:
+        trace.parent.mkdir(parents=True, exist_ok=True)
+        trace.write_text("".join(traceback.format_exception(exc)), encoding="utf-8")
+    except OSError:
+        return msg
+    return f"{msg}; traceback in {trace}"
+
+
 def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | None = None,
                 calibration=None, overwrite: bool = False, progress: bool = False,
                 export_hull: bool = False) -> MovieOutcome:
@@ -87,11 +104,13 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
     input (the outcome says what went wrong)."""
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
+    trace = out_root / LOG_DIR / f"{movie.name}.traceback.txt"
     try:
         if not overwrite:
             with open_movie(movie, calibration) as m:
                 key = input_key(m, cfg)
             if outputs_current(out_root / movie.name, key):
+                trace.unlink(missing_ok=True)
                 return MovieOutcome(movie, "skipped", "outputs are complete and current", 0.0)
         res = process_movie(movie, out_root, config=cfg, calibration=calibration,
                             progress=progress, export_hull=export_hull)
@@ -99,6 +118,11 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
         log.error("%s", exc)
         return MovieOutcome(movie, "failed", str(exc).splitlines()[0],
                             time.perf_counter() - t0)
+    except Exception as exc:  # a bug or an input we did not foresee: this movie fails alone
+        msg = _unexpected(exc, trace)
+        log.error("%s: %s", movie, msg)
+        return MovieOutcome(movie, "failed", msg, time.perf_counter() - t0)
+    trace.unlink(missing_ok=True)
     missing = max(res.missing.get("left", 0), res.missing.get("right", 0))
     msg = (f"{res.n_frames} frames, {res.frames_per_second:.0f} frame sets/s; filled "
            f"{sum(res.filled.values())}, wing missing {missing}")
@@ -135,14 +159,30 @@ def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
 
         # spawn, not fork: forking a process whose OpenCV/BLAS threads hold locks can hang
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, initializer=_limit_threads,
-                                 mp_context=ctx) as pool:
+        pool = ProcessPoolExecutor(max_workers=workers, initializer=_limit_threads,
+                                   mp_context=ctx)
+        try:
             futures = [pool.submit(process_one, m, out_root, **kw) for m in movies]
-            outcomes = [f.result() for f in tqdm(futures, desc="movies", unit="movie",
-                                                  disable=None if progress else True)]
+            outcomes = [_result(f, m, out_root) for f, m in
+                        tqdm(list(zip(futures, movies, strict=True)), desc="movies",
+                             unit="movie", disable=None if progress else True)]
+        except BaseException:  # Ctrl-C (which reaches the workers too): start no other movie
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+        pool.shutdown()
     _write_summary(out_root, outcomes)
     _experiment_report(out_root)
     return outcomes
+
+
+def _result(future, movie: Path, out_root: Path) -> MovieOutcome:
+    """A worker's outcome; a worker that died (killed, out of memory) fails its movie only."""
+    try:
+        return future.result()
+    except Exception as exc:
+        msg = _unexpected(exc, out_root / LOG_DIR / f"{movie.name}.traceback.txt")
+        log.error("%s: %s", movie, msg)
+        return MovieOutcome(movie, "failed", msg, 0.0)
 
 
 def _cluster_worker(movie: Path, out_root: Path, kw: dict) -> MovieOutcome:
@@ -166,8 +206,9 @@ def _on_cluster(address: str, movies: list[Path], out_root: Path, progress: bool
     with client:
         futures = client.map(_cluster_worker, movies, out_root=out_root.resolve(), kw=kw,
                              pure=False)
-        return [f.result() for f in tqdm(futures, desc="movies", unit="movie",
-                                         disable=None if progress else True)]
+        return [_result(f, m, out_root) for f, m in
+                tqdm(list(zip(futures, movies, strict=True)), desc="movies", unit="movie",
+                     disable=None if progress else True)]
 
 
 def _experiment_report(out_root: Path) -> None:

@@ -4,6 +4,7 @@ parallel workers equal to the serial run."""
 import json
 import os
 import shutil
+from pathlib import Path
 
 import pandas as pd
 import pytest
@@ -122,3 +123,44 @@ def test_unreachable_scheduler_is_a_clear_error(experiment, tmp_path, monkeypatc
     with pytest.raises(InputError, match="cannot reach the Dask scheduler"):
         process_all([experiment / "day1"], tmp_path / "x", config=FAST,
                     scheduler="tcp://127.0.0.1:9")
+
+
+def _fake_process(fail: dict):
+    """A stand-in for process_movie: raises ``fail[name]`` for those movies, else succeeds."""
+    from pipeline.process import ProcessResult
+
+    def run(movie, out_root, **kw):
+        movie = Path(movie)
+        if movie.name in fail:
+            raise fail[movie.name]
+        (Path(out_root) / movie.name).mkdir(parents=True, exist_ok=True)
+        return ProcessResult(Path(out_root) / movie.name, 1, 0.0, 1.0, {}, {})
+
+    return run
+
+
+def test_an_unexpected_error_fails_its_movie_only(experiment, tmp_path, monkeypatch):
+    monkeypatch.setattr("pipeline.batch.process_movie",
+                        _fake_process({"fly1": ZeroDivisionError("float division by zero")}))
+    out = tmp_path / "out"
+    got = {o.movie.name: o for o in process_all([experiment / "day1"], out, config=FAST,
+                                                overwrite=True)}
+    assert got["fly2"].status == "done"  # the movie after the bad one still ran
+    assert got["fly1"].status == "failed"
+    assert got["fly1"].message.startswith("unexpected error (ZeroDivisionError: float "
+                                          "division by zero); traceback in ")
+    trace = out / "logs" / "fly1.traceback.txt"
+    assert "Traceback" in trace.read_text() and str(trace) in got["fly1"].message
+    assert list(pd.read_csv(out / "batch_summary.csv").status) == ["failed", "done"]
+    # once the movie succeeds, its stale traceback goes
+    monkeypatch.setattr("pipeline.batch.process_movie", _fake_process({}))
+    process_all([experiment / "day1"], out, config=FAST, overwrite=True)
+    assert not trace.exists()
+
+
+def test_ctrl_c_stops_the_batch(experiment, tmp_path, monkeypatch):
+    monkeypatch.setattr("pipeline.batch.process_movie",
+                        _fake_process({"fly1": KeyboardInterrupt()}))
+    with pytest.raises(KeyboardInterrupt):
+        process_all([experiment / "day1"], tmp_path / "out", config=FAST, overwrite=True)
+    assert not (tmp_path / "out" / "fly2").exists()
