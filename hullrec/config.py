@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields
 
 __all__ = ["ReconstructionConfig"]
+
+#: Settings for which 0 is meaningful (it turns a feature off or a limit away).
+_ZERO_ALLOWED = frozenset({"near_voxels", "min_wing_fraction", "min_wing_score",
+                           "max_gap_frames", "span_shift_mm", "hampel_sigmas"})
 
 
 @dataclass(frozen=True)
@@ -111,10 +116,12 @@ class ReconstructionConfig:
                 raise ValueError(f"{f.name} must be a number, got {v!r}")
             if f.type == "int" and v != int(v):
                 raise ValueError(f"{f.name} must be an integer, got {v!r}")
-            if v < 0 or (v == 0 and f.name not in ("near_voxels", "min_wing_fraction",
-                                                   "min_wing_score", "max_gap_frames",
-                                                   "span_shift_mm", "hampel_sigmas")):
-                raise ValueError(f"{f.name} must be positive, got {v!r}")
+            if not math.isfinite(v):
+                raise ValueError(f"{f.name} must be a finite number, got {v!r}")
+            zero_ok = f.name in _ZERO_ALLOWED
+            if v < 0 or (v == 0 and not zero_ok):
+                raise ValueError(f"{f.name} must be {'≥ 0' if zero_ok else 'positive'}, "
+                                 f"got {v!r}")
         if self.levels < 1 or self.levels > 8:
             raise ValueError(f"levels must be 1..8, got {self.levels}")
         if not 50 <= self.background_percentile < 100:

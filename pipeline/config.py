@@ -24,8 +24,15 @@ def read_config(path: str | os.PathLike | None) -> ReconstructionConfig:
         return ReconstructionConfig()
     path = Path(path)
     doc = read_toml(path, InputError, "settings file")
-    doc = doc.get("reconstruction", doc)
     known = {f.name: f for f in fields(ReconstructionConfig)}
+    if "reconstruction" in doc:
+        beside = sorted(set(doc) - {"reconstruction"})
+        if beside:  # keys at top level beside the table would be silently dropped
+            raise InputError(f"{path}: {', '.join(beside)} outside the [reconstruction] table "
+                             "(put every setting in it)")
+        doc = doc["reconstruction"]
+        if not isinstance(doc, dict):
+            raise InputError(f"{path}: reconstruction must be a table ([reconstruction])")
     unknown = sorted(set(doc) - set(known))
     if unknown:
         raise InputError(f"{path}: unknown setting(s) {', '.join(unknown)} "

@@ -14,6 +14,7 @@ opens and that the cameras agree on the frame count, so a bad movie fails before
 
 from __future__ import annotations
 
+import math
 import os
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +31,8 @@ __all__ = ["Movie", "MovieInfo", "find_camera_files", "is_movie_dir", "open_movi
            "read_movie_toml"]
 
 MOVIE_SUFFIXES = (".cine", *VIDEO_SUFFIXES)
+#: The keys ``movie.toml`` may hold (anything else is a typo, and an error).
+MOVIE_KEYS = ("fps", "onset_frame", "pulse_ms", "cameras", "notes")
 DEFAULT_FPS = 8000.0
 DEFAULT_PULSE_MS = 5.8
 
@@ -64,16 +67,24 @@ def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
     if not path.exists():
         return MovieInfo()
     doc = read_toml(path, InputError, "movie.toml")
+    unknown = sorted(set(doc) - set(MOVIE_KEYS))
+    if unknown:
+        raise InputError(f"{path}: unknown key(s) {', '.join(unknown)} "
+                         f"(known: {', '.join(MOVIE_KEYS)})")
 
-    def number(key, default, kind=float, minimum=0.0):
+    def number(key, default, kind=float, zero_ok=True):
         if key not in doc:
             return default
         v = doc[key]
         if isinstance(v, bool) or not isinstance(v, int | float) or (kind is int and
                                                                      v != int(v)):
-            raise InputError(f"{path}: {key} must be a {kind.__name__}, got {v!r}")
-        if v < minimum or (key == "fps" and v <= 0):
-            raise InputError(f"{path}: {key} must be positive, got {v!r}")
+            raise InputError(f"{path}: {key} must be a{'n integer' if kind is int else ' number'}"
+                             f", got {v!r}")
+        if not math.isfinite(v):
+            raise InputError(f"{path}: {key} must be a finite number, got {v!r}")
+        if v < 0 or (v == 0 and not zero_ok):
+            raise InputError(f"{path}: {key} must be {'≥ 0' if zero_ok else 'positive'}, "
+                             f"got {v!r}")
         return kind(v)
 
     cams = doc.get("cameras")
@@ -81,7 +92,7 @@ def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
                              not all(isinstance(c, str) for c in cams)):
         raise InputError(f"{path}: cameras must be a list of names, got {cams!r}")
     return MovieInfo(
-        fps=number("fps", None),
+        fps=number("fps", None, zero_ok=False),
         onset_frame=number("onset_frame", 0, int),
         pulse_ms=number("pulse_ms", DEFAULT_PULSE_MS),
         cameras=tuple(cams) if cams else None,

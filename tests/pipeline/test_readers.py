@@ -106,6 +106,7 @@ def test_camera_files_by_name(tmp_path):
     ("truncated", "OpenCV cannot open|no readable frame"),
     ("names", "no movie file for camera"),
     ("toml", "fps must be positive"),
+    ("typo", "unknown key"),
     ("nocalib", "no calibration.toml"),
 ])
 def test_bad_movies(tmp_path, rng, case, message):
@@ -119,6 +120,8 @@ def test_bad_movies(tmp_path, rng, case, message):
             shutil.move(d / f"{n}.avi", d / f"cam_{n}.avi")
     elif case == "toml":
         (d / "movie.toml").write_text("fps = -5\n")
+    elif case == "typo":
+        (d / "movie.toml").write_text("fpss = 4000\n")
     elif case == "nocalib":
         (d / "calibration.toml").unlink()
     with pytest.raises(InputError, match=message) as err:
