@@ -17,7 +17,7 @@ from hullrec.config import ReconstructionConfig
 
 from .errors import InputError
 from .moviedir import is_movie_dir, open_movie
-from .process import input_key, outputs_current, process_movie
+from .process import input_key, outputs_current, process_movie, recover_outputs
 
 __all__ = ["MovieOutcome", "find_movies", "process_all", "process_one"]
 
@@ -97,6 +97,18 @@ def _unexpected(exc: BaseException, trace: Path) -> str:
     return f"{msg}; traceback in {trace}"
 
 
+def _redraw_report(out: Path) -> str:
+    """Draw a missing ``report.png`` of current outputs; what to add to the message."""
+    from .report import write_movie_report
+
+    try:
+        write_movie_report(out)
+    except Exception as exc:  # the figure must never cost the movie its results
+        log.error("%s: report.png not written (%s: %s)", out, type(exc).__name__, exc)
+        return f"; report.png not written ({type(exc).__name__})"
+    return "; report.png redrawn"
+
+
 def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | None = None,
                 calibration=None, overwrite: bool = False, progress: bool = False,
                 export_hull: bool = False) -> MovieOutcome:
@@ -106,12 +118,16 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
     t0 = time.perf_counter()
     trace = out_root / LOG_DIR / f"{movie.name}.traceback.txt"
     try:
+        recover_outputs(out_root / movie.name)
         if not overwrite:
             with open_movie(movie, calibration) as m:
                 key = input_key(m, cfg)
             if outputs_current(out_root / movie.name, key):
                 trace.unlink(missing_ok=True)
-                return MovieOutcome(movie, "skipped", "outputs are complete and current", 0.0)
+                msg = "outputs are complete and current"
+                if not (out_root / movie.name / "report.png").is_file():
+                    msg += _redraw_report(out_root / movie.name)
+                return MovieOutcome(movie, "skipped", msg, 0.0)
         res = process_movie(movie, out_root, config=cfg, calibration=calibration,
                             progress=progress, export_hull=export_hull)
     except (InputError, OSError) as exc:

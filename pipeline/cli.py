@@ -398,13 +398,20 @@ def report(path):
     movie's report and OUT/experiment_summary.csv and .png."""
     from pathlib import Path
 
-    from .report import write_experiment_report, write_movie_report
+    from .process import recover_outputs
+    from .report import movie_output_dirs, write_experiment_report, write_movie_report
 
     path = Path(path)
+    if path.name.startswith("."):
+        raise InputError(f"{path}: a movie's outputs still being written (or left by a killed "
+                         "run), not a complete set")
     if (path / "kinematics.csv").exists():
         click.echo(f"wrote {write_movie_report(path)}")
         return
-    movies = sorted(p.parent for p in path.glob("*/summary.json"))
+    for d in path.iterdir():  # put back the old outputs of a run killed mid-swap
+        if d.is_dir() and d.name.startswith(".") and d.name.endswith(".old"):
+            recover_outputs(path / d.name[1:-len(".old")])
+    movies = movie_output_dirs(path)
     if not movies:
         raise InputError(f"{path}: neither a movie's output folder (kinematics.csv, "
                          "summary.json) nor a folder of them")

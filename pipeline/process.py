@@ -4,12 +4,15 @@ Writes ``OUT/MOVIE/kinematics.csv`` (docs/conventions.md columns, then extra col
 quality, voxel counts and the frame status), the analysis (``wingbeats.csv``,
 ``summary.json``, with the perturbation onset from ``movie.toml``), ``report.png``, and last
 ``OUT/MOVIE/reconstruction.json`` (settings, segmentation levels, hinges, spans, filled and
-missing frames, timings, and the input hash that marks the outputs complete). All are
-written only when the whole movie succeeded, each atomically, so a failure never replaces a
-good result with a partial one. A movie whose kinematics cannot be analysed (too few
-wingbeats, say) keeps its kinematics; its ``summary.json`` gives the reason. With
-``hull_dir`` the voxel hulls are also saved (one compressed ``.npz`` of voxel centres and
-part labels per frame) for viewing.
+missing frames, timings, and the input hash; written last, it is the completion marker).
+A movie's outputs are replaced as a unit: they are written into a hidden sibling folder
+``OUT/.MOVIE.partial`` and swapped in by renames once the whole movie succeeded (the old set
+is kept as ``OUT/.MOVIE.old`` until the new one is in place, and put back if a run was killed
+between the two renames), so OUT/MOVIE always holds either the old complete set or the new
+one, never a mix, and a failure never replaces a good result with a partial one. A movie
+whose kinematics cannot be analysed (too few wingbeats, say) keeps its kinematics; its
+``summary.json`` gives the reason. With ``export_hull`` the voxel hulls are also saved
+(``hull/``: one compressed ``.npz`` of voxel centres and part labels per frame) for viewing.
 """
 
 from __future__ import annotations
@@ -35,7 +38,11 @@ from .errors import InputError
 from .moviedir import Movie, open_movie
 from .tables import WINGBEATS_COLUMNS, kinematics_table
 
-__all__ = ["ProcessResult", "input_key", "process_movie", "reconstruct_movie"]
+__all__ = ["ProcessResult", "input_key", "outputs_complete", "process_movie",
+           "reconstruct_movie", "recover_outputs"]
+
+#: The file written last into a movie's outputs: without it the folder is not complete.
+MARKER = "reconstruction.json"
 
 log = logging.getLogger(__name__)
 
@@ -131,16 +138,52 @@ def input_key(movie: Movie, config: ReconstructionConfig) -> str:
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:16]
 
 
-def outputs_current(out_dir: Path, key: str) -> bool:
-    """Whether ``out_dir`` holds complete outputs made from inputs with this key."""
-    info = out_dir / "reconstruction.json"
-    needed = ("kinematics.csv", "wingbeats.csv", "summary.json", "reconstruction.json")
-    if not all((out_dir / f).is_file() for f in needed):
+def _staging(out: Path) -> tuple[Path, Path]:
+    """The hidden siblings of ``OUT/MOVIE``: the new set being written, the old set kept."""
+    return out.with_name(f".{out.name}.partial"), out.with_name(f".{out.name}.old")
+
+
+def recover_outputs(out_dir: str | os.PathLike) -> None:
+    """Put back the old complete outputs of a run killed between the two renames of the swap
+    (``OUT/MOVIE`` gone, ``OUT/.MOVIE.old`` complete)."""
+    out = Path(out_dir)
+    _, old = _staging(out)
+    if not out.exists() and old.is_dir() and outputs_complete(old):
+        os.replace(old, out)
+
+
+def outputs_complete(out_dir: str | os.PathLike) -> bool:
+    """Whether ``out_dir`` holds a complete set of ``hullrec process`` outputs (its marker,
+    ``reconstruction.json``, readable, and the tables it completes)."""
+    out = Path(out_dir)
+    needed = ("kinematics.csv", "wingbeats.csv", "summary.json", MARKER)
+    if not all((out / f).is_file() for f in needed):
         return False
     try:
-        return json.loads(info.read_text()).get("input_key") == key
+        return isinstance(json.loads((out / MARKER).read_text()), dict)
     except (OSError, ValueError):
         return False
+
+
+def outputs_current(out_dir: Path, key: str) -> bool:
+    """Whether ``out_dir`` holds complete outputs made from inputs with this key."""
+    if not outputs_complete(out_dir):
+        return False
+    try:
+        return json.loads((out_dir / MARKER).read_text()).get("input_key") == key
+    except (OSError, ValueError):
+        return False
+
+
+def _swap_in(stage: Path, out: Path) -> None:
+    """Replace ``out`` by the complete folder ``stage``: two renames, the old set kept until
+    the new one is in place (:func:`recover_outputs` puts it back after a kill between)."""
+    _, old = _staging(out)
+    shutil.rmtree(old, ignore_errors=True)
+    if out.exists():
+        os.replace(out, old)
+    os.replace(stage, out)
+    shutil.rmtree(old, ignore_errors=True)
 
 
 def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
@@ -161,17 +204,17 @@ def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
                             np.column_stack(kin.wings["right"]), extra)
 
 
-def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float) -> None:
+def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: str) -> None:
     """Analysis and report of a movie's fresh kinematics (failures leave a reason)."""
     import pandas as pd
 
     from .analysis.summary import analyze_table, write_analysis
     from .report import write_movie_report
 
-    base = {"kinematics": str(out / "kinematics.csv"), "fps": fps, "onset_frame": onset,
-            "pulse_ms": pulse_ms}
+    kin_csv = str(out.with_name(name) / "kinematics.csv")  # its final place
+    base = {"kinematics": kin_csv, "fps": fps, "onset_frame": onset, "pulse_ms": pulse_ms}
     try:
-        wb, summary = analyze_table(table, fps, onset, name=str(out / "kinematics.csv"))
+        wb, summary = analyze_table(table, fps, onset, name=kin_csv)
     except InputError as exc:
         log.warning("%s", exc)
         wb = pd.DataFrame(columns=list(WINGBEATS_COLUMNS))
@@ -180,9 +223,10 @@ def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float) -> None:
                    "controller_reason": f"not analysed: {exc}"}
     write_analysis(out, wb, {**base, **summary})
     try:
-        write_movie_report(out)
+        write_movie_report(out, title=name)
     except Exception as exc:  # a figure must never cost the movie its results
-        log.error("%s: report.png not written (%s: %s)", out, type(exc).__name__, exc)
+        log.error("%s: report.png not written (%s: %s)", out.with_name(name),
+                  type(exc).__name__, exc)
 
 
 def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
@@ -201,17 +245,18 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
     t0 = time.perf_counter()
     with open_movie(path, calibration) as movie:
         out = Path(out_root) / movie.name
-        hull_dir = None
-        if export_hull:  # filled under a temporary name, renamed once the movie succeeded
-            hull_dir = out / ".hull.partial"
-            shutil.rmtree(hull_dir, ignore_errors=True)
-            hull_dir.mkdir(parents=True)
+        recover_outputs(out)
+        stage, _ = _staging(out)
+        shutil.rmtree(stage, ignore_errors=True)
+        stage.mkdir(parents=True)
+        hull_dir = stage / "hull" if export_hull else None
+        if hull_dir is not None:
+            hull_dir.mkdir()
         try:
             kin, status, rec, secs = reconstruct_movie(movie, cfg, progress=progress,
                                                        hull_dir=hull_dir)
         except BaseException:
-            if hull_dir is not None:
-                shutil.rmtree(hull_dir, ignore_errors=True)
+            shutil.rmtree(stage, ignore_errors=True)
             raise
         table = _table(kin, movie, status)
         n = movie.n_frames
@@ -235,13 +280,16 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
             "seconds": {k: round(v, 3) for k, v in secs.items()},
             "frame_sets_per_second": round(n / max(secs["frames"], 1e-9), 2),
         }
-    out.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(out / "kinematics.csv", table.to_csv(index=False, float_format="%.6g"))
-    _analyse(table, out, movie.fps, movie.info.onset_frame, movie.info.pulse_ms)
-    atomic_write_text(out / "reconstruction.json", json.dumps(info, indent=2) + "\n")
-    if hull_dir is not None:
-        shutil.rmtree(out / "hull", ignore_errors=True)
-        os.replace(hull_dir, out / "hull")
+    try:
+        atomic_write_text(stage / "kinematics.csv",
+                          table.to_csv(index=False, float_format="%.6g"))
+        _analyse(table, stage, movie.fps, movie.info.onset_frame, movie.info.pulse_ms,
+                 movie.name)
+        atomic_write_text(stage / MARKER, json.dumps(info, indent=2) + "\n")  # last
+        _swap_in(stage, out)
+    except BaseException:
+        shutil.rmtree(stage, ignore_errors=True)
+        raise
     dt = time.perf_counter() - t0
     log.info("%s: %d frames in %.1f s; filled %s; missing %s", movie.name, n, dt, kin.filled,
              missing)

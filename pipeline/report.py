@@ -28,8 +28,8 @@ from .analysis.summary import controller_inputs, pitch_series
 from .analysis.torque import quasi_steady_torque
 from .errors import InputError
 
-__all__ = ["experiment_table", "plot_experiment", "plot_movie", "write_experiment_report",
-           "write_movie_report"]
+__all__ = ["experiment_table", "movie_output_dirs", "plot_experiment", "plot_movie",
+           "write_experiment_report", "write_movie_report"]
 
 log = logging.getLogger(__name__)
 
@@ -155,14 +155,16 @@ def _read_movie_outputs(out_dir: Path):
     return kin, wb, summary
 
 
-def write_movie_report(out_dir: str | Path, *, pulse_ms: float | None = None) -> Path:
+def write_movie_report(out_dir: str | Path, *, pulse_ms: float | None = None,
+                       title: str | None = None) -> Path:
     """``OUT_DIR/report.png`` from the movie's ``kinematics.csv``, ``wingbeats.csv`` and
-    ``summary.json`` (the pulse duration from ``reconstruction.json`` when not given)."""
+    ``summary.json`` (the pulse duration from ``summary.json`` when not given; the title
+    the folder's name unless given)."""
     out_dir = Path(out_dir)
     kin, wb, summary = _read_movie_outputs(out_dir)
     if pulse_ms is None:
         pulse_ms = summary.get("pulse_ms")
-    fig = plot_movie(kin, wb, summary, pulse_ms=pulse_ms, title=out_dir.name)
+    fig = plot_movie(kin, wb, summary, pulse_ms=pulse_ms, title=title or out_dir.name)
     try:
         return _save(fig, out_dir / "report.png")
     finally:
@@ -185,6 +187,13 @@ def _corrective_peak(wb: pd.DataFrame, deflection: float | None):
     return float(row["delta_phi_front_deg"]), float(row["pitch_acceleration_rad_s2"])
 
 
+def movie_output_dirs(out_root: str | Path) -> list[Path]:
+    """The movies' output folders under ``out_root`` (those with a ``summary.json``; hidden
+    folders, such as a movie's outputs still being written, are left out), sorted."""
+    return sorted(p.parent for p in Path(out_root).glob("*/summary.json")
+                  if not p.parent.name.startswith("."))
+
+
 def experiment_table(out_root: str | Path) -> pd.DataFrame:
     """One row per movie output under ``out_root`` that has a ``summary.json``.
 
@@ -193,7 +202,7 @@ def experiment_table(out_root: str | Path) -> pd.DataFrame:
     corrective ``delta_phi_front_deg`` / ``pitch_acceleration_rad_s2`` (Fig. 5a).
     """
     rows = []
-    for path in sorted(Path(out_root).glob("*/summary.json")):
+    for path in (d / "summary.json" for d in movie_output_dirs(out_root)):
         try:
             s = json.loads(path.read_text())
             wb = pd.read_csv(path.parent / "wingbeats.csv")

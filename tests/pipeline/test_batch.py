@@ -8,6 +8,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from click.testing import CliRunner
 
 from hullrec.config import ReconstructionConfig
 from pipeline.batch import find_movies, process_all
@@ -164,3 +165,57 @@ def test_ctrl_c_stops_the_batch(experiment, tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         process_all([experiment / "day1"], tmp_path / "out", config=FAST, overwrite=True)
     assert not (tmp_path / "out" / "fly2").exists()
+
+
+def _snapshot(folder: Path) -> dict:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+def test_outputs_are_replaced_as_a_unit(experiment, first_run, tmp_path, monkeypatch):
+    from pipeline.process import process_movie
+
+    out = tmp_path / "out"
+    shutil.copytree(first_run[1] / "fly1", out / "fly1")
+    before = _snapshot(out / "fly1")
+
+    def killed(*args, **kwargs):  # dies after kinematics.csv of the new set was written
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr("pipeline.process._analyse", killed)
+    with pytest.raises(KeyboardInterrupt):
+        process_movie(experiment / "day1" / "fly1", out, config=FAST)
+    assert _snapshot(out / "fly1") == before  # the old complete set, untouched
+    assert sorted(p.name for p in out.iterdir()) == ["fly1"]  # nothing half-written beside
+
+
+def test_a_run_killed_mid_swap_keeps_the_old_set(experiment, first_run, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(first_run[1] / "fly1", out / ".fly1.old")  # killed between the renames
+    shutil.copytree(first_run[1] / "fly1", out / ".fly1.partial")  # and a stale new set
+    (out / ".fly1.partial" / "reconstruction.json").unlink()
+    before = _snapshot(out / ".fly1.old")
+    # `hullrec report` and the batch both put the old set back before anything else
+    from pipeline.cli import cli
+
+    r = CliRunner().invoke(cli, ["report", str(out)])
+    assert r.exit_code == 0, r.output
+    assert _snapshot(out / "fly1").keys() == before.keys() | {"report.png"}
+    assert not (out / ".fly1.old").exists()
+    r = CliRunner().invoke(cli, ["report", str(out / ".fly1.partial")])
+    assert r.exit_code == 1 and "not a complete set" in r.output
+    got = process_all([experiment / "day1" / "fly1"], out, config=FAST)
+    assert got[0].status == "skipped"  # the recovered set is complete and current
+
+
+def test_a_missing_report_is_redrawn(experiment, first_run, tmp_path):
+    out = tmp_path / "out"
+    shutil.copytree(first_run[1] / "fly1", out / "fly1")
+    (out / "fly1" / "report.png").unlink()
+    (out / "fly1" / "wingbeats.csv").rename(out / "fly1" / "moved.csv")
+    # without its full set a folder is not complete: redone, not skipped
+    assert process_all([experiment / "day1" / "fly1"], out, config=FAST)[0].status == "done"
+    (out / "fly1" / "report.png").unlink()
+    got = process_all([experiment / "day1" / "fly1"], out, config=FAST)[0]
+    assert got.status == "skipped" and got.message.endswith("report.png redrawn")
+    assert (out / "fly1" / "report.png").stat().st_size > 10_000
+    assert not (out / "fly1" / "moved.csv").exists()  # the folder was replaced whole

@@ -100,7 +100,7 @@ def test_fly_out_of_view_gives_nan_rows(tmp_path):
     assert table.loc[60:79, "x_mm"].isna().all()
     hulls = sorted((res.out_dir / "hull").glob("*.npz"))
     assert len(hulls) == 100  # every frame but the 20 without a fly
-    assert not (res.out_dir / ".hull.partial").exists()
+    assert not (res.out_dir.parent / ".gone.partial").exists()
     assert (table.loc[60:79, "status"] == "no-fly").all()
     assert table.loc[100:, "body_pitch_deg"].notna().all()
 
