@@ -15,8 +15,8 @@ from .timing import perturbation_timing
 from .torque import quasi_steady_torque
 from .wingbeats import find_wingbeats
 
-__all__ = ["MIN_DEFLECTION_DEG", "analyze_file", "analyze_table", "controller_inputs",
-           "pitch_series", "window_mean", "window_rate", "write_analysis"]
+__all__ = ["MIN_DEFLECTION_DEG", "analyze_file", "analyze_table", "checked_table",
+           "controller_inputs", "pitch_series", "window_mean", "window_rate", "write_analysis"]
 
 #: Below this wingbeat-mean pitch deflection a movie counts as unperturbed (no controller).
 MIN_DEFLECTION_DEG = 5.0
@@ -53,9 +53,7 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     InputError
         Missing columns, too few wingbeats.
     """
-    missing = [c for c in KINEMATICS_COLUMNS if c != "t_ms" and c not in table.columns]
-    if missing:
-        raise InputError(f"{name}: missing column(s) {', '.join(missing)}")
+    table, gaps = checked_table(table, fps, onset_frame, name)
     t, pitch = pitch_series(table, fps, onset_frame)
     if np.isfinite(pitch).sum() < 8:
         raise InputError(f"{name}: too few frames with a body pitch")
@@ -96,6 +94,7 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     summary = {
         "fps": fps,
         "onset_frame": int(onset_frame),
+        "frames_missing": gaps,
         "n_beats": len(beats),
         "pitch_ref_deg": timing.pitch_ref_deg,
         "phi_front_baseline_deg": float(base),
@@ -129,6 +128,79 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
         except ValueError as exc:
             summary["controller_reason"] = str(exc)
     return wb, summary
+
+
+def _listing(values, k: int = 5) -> str:
+    values = list(values)
+    return ", ".join(map(str, values[:k])) + (f" ... ({len(values)} in all)"
+                                              if len(values) > k else "")
+
+
+def checked_table(table: pd.DataFrame, fps: float, onset_frame: int,
+                  name: str = "kinematics") -> tuple[pd.DataFrame, int]:
+    """A kinematics table made safe to analyse: every number checked, rows sorted by frame.
+
+    Frames missing from the table's range become rows of NaN (so that every later step sees
+    evenly spaced frames); their number is returned and reported in ``summary.json``
+    (``frames_missing``).
+
+    Returns
+    -------
+    table : pandas.DataFrame
+        One row per frame from the first to the last, in order.
+    missing : int
+
+    Raises
+    ------
+    InputError
+        A bad ``fps`` or ``onset_frame``, a missing or non-numeric column, an infinite value,
+        a frame number that is not a whole number, duplicate frames, or an onset outside the
+        table's frames. The message names the table and what is wrong.
+    """
+    if isinstance(fps, bool) or not isinstance(fps, int | float) or not np.isfinite(fps) \
+            or fps <= 0:
+        raise InputError(f"{name}: fps must be a finite positive number, got {fps!r}")
+    if isinstance(onset_frame, bool) or not float(onset_frame).is_integer():
+        raise InputError(f"{name}: the onset frame must be a whole number, got {onset_frame!r}")
+    missing = [c for c in KINEMATICS_COLUMNS if c != "t_ms" and c not in table.columns]
+    if missing:
+        raise InputError(f"{name}: missing column(s) {', '.join(missing)}")
+    if table.empty:
+        raise InputError(f"{name}: no rows")
+    numeric = [c for c in KINEMATICS_COLUMNS if c != "t_ms"]
+    if "body_pitch_continuous_deg" in table:
+        numeric.append("body_pitch_continuous_deg")
+    out = table.copy()
+    for col in numeric:
+        values = pd.to_numeric(out[col], errors="coerce")
+        bad = values.isna() & out[col].notna()
+        if bad.any():
+            row = int(np.flatnonzero(bad.to_numpy())[0])
+            raise InputError(f"{name}: {col} is not a number in row {row + 2} "
+                             f"({out[col].iloc[row]!r})")
+        if np.isinf(values.to_numpy(float)).any():
+            row = int(np.flatnonzero(np.isinf(values.to_numpy(float)))[0])
+            raise InputError(f"{name}: {col} is infinite in row {row + 2}")
+        out[col] = values.astype(float)
+    frame = out["frame"].to_numpy(float)
+    if not np.isfinite(frame).all() or not np.all(frame == np.round(frame)):
+        row = int(np.flatnonzero(~np.isfinite(frame) | (frame != np.round(frame)))[0])
+        raise InputError(f"{name}: frame must be a whole number in every row (row {row + 2}: "
+                         f"{out['frame'].iloc[row]})")
+    out["frame"] = frame.astype(np.int64)
+    dup = np.unique(out["frame"][out["frame"].duplicated()])
+    if len(dup):
+        raise InputError(f"{name}: duplicate frame(s) {_listing(dup)}")
+    out = out.sort_values("frame", kind="stable").reset_index(drop=True)
+    first, last = int(out["frame"].iloc[0]), int(out["frame"].iloc[-1])
+    if not first <= onset_frame <= last:
+        raise InputError(f"{name}: the onset frame {int(onset_frame)} is outside the table's "
+                         f"frames {first}..{last}")
+    n_missing = (last - first + 1) - len(out)
+    if n_missing:
+        out = out.set_index("frame").reindex(range(first, last + 1)).rename_axis(
+            "frame").reset_index()
+    return out, int(n_missing)
 
 
 def pitch_series(table: pd.DataFrame, fps: float, onset_frame: int):

@@ -151,3 +151,48 @@ def test_bad_tables(truth, tmp_path):
         assert key in s
     assert set(s["controller"]) >= {"K_i", "K_p_ms", "delta_T_ms", "K_i_ci", "K_p_ms_ci",
                                     "delta_T_ms_ci", "rms_deg", "n_beats"}
+
+
+def test_rows_in_any_order_give_the_same_analysis(truth, rng):
+    _, ref = analyze_table(truth, 8000.0, 80)
+    shuffled = truth.sample(frac=1.0, random_state=np.random.RandomState(rng.integers(2**31)))
+    _, got = analyze_table(shuffled, 8000.0, 80)
+    assert got["latency_ms"] == ref["latency_ms"] and got["frames_missing"] == 0
+    assert got["controller"]["K_i"] == ref["controller"]["K_i"]
+    # frames left out by a tracker: reported, and the time axis stays that of the frames
+    holes = truth.drop(index=range(200, 206))
+    _, got = analyze_table(holes, 8000.0, 80)
+    assert got["frames_missing"] == 6
+    assert got["latency_ms"] == pytest.approx(ref["latency_ms"], abs=0.5)
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda t: pd.concat([t, t.iloc[[5, 9]]]), "duplicate frame.s. 5, 9"),
+    (lambda t: t.assign(frame=t.frame.where(t.index != 3)), r"frame must be a whole number "
+                                                            r"in every row \(row 5: nan\)"),
+    (lambda t: t.assign(frame=t.frame + 0.5), "frame must be a whole number"),
+    (lambda t: t.astype({"left_pitch_deg": object}).assign(
+        left_pitch_deg=lambda d: d.left_pitch_deg.where(d.index != 7, "x")),
+     r"left_pitch_deg is not a number in row 9 \('x'\)"),
+    (lambda t: t.assign(x_mm=t.x_mm.where(t.index != 2, np.inf)), "x_mm is infinite in row 4"),
+    (lambda t: t.iloc[100:], r"the onset frame 80 is outside the table's frames 100\.\.439"),
+    (lambda t: t.iloc[:0], "no rows"),
+])
+def test_bad_numbers_are_named(truth, change, message):
+    with pytest.raises(InputError, match=message) as err:
+        analyze_table(change(truth), 8000.0, 80, name="k.csv")
+    assert str(err.value).startswith("k.csv: ") and "\n" not in str(err.value)
+
+
+def test_analyze_never_overwrites_with_a_failed_run(truth, tmp_path):
+    runner = CliRunner()
+    out = tmp_path / "out"
+    args = ["analyze", str(SAMPLE / "truth.csv"), "-o", str(out)]
+    assert runner.invoke(cli, [*args, "--fps", "8000", "--onset-frame", "80"]).exit_code == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir()}
+    for bad in (["--fps", "inf", "--onset-frame", "80"], ["--fps", "nan", "--onset-frame", "80"],
+                ["--fps", "8000", "--onset-frame", "500"]):
+        r = runner.invoke(cli, [*args, *bad])
+        assert r.exit_code != 0 and "Traceback" not in r.output, (bad, r.output)
+        assert len(r.output.strip().splitlines()) <= 3, r.output  # click's usage + one line
+        assert {p.name: p.read_bytes() for p in out.iterdir()} == before
