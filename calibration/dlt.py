@@ -24,6 +24,7 @@ __all__ = [
     "DltFit",
     "Pinhole",
     "Triangulation",
+    "check_rig",
     "decompose",
     "dlt_from_matrix",
     "dlt_from_pinhole",
@@ -447,6 +448,77 @@ class Pinhole:
     def axis(self) -> np.ndarray:
         """Viewing direction (optical axis) in the calibration frame, unit vector, shape (3,)."""
         return self.R[2].copy()
+
+
+#: Ratio of the smallest to the largest singular value of a DLT's 3x4 matrix below which the
+#: camera is degenerate (it maps space onto a line or a point).
+RANK_TOL = 1e-9
+
+
+def check_rig(dlts, names) -> None:
+    """Reject DLT cameras that cannot image a fly: degenerate ones, and cameras that have the
+    volume the rig looks at behind them.
+
+    Parameters
+    ----------
+    dlts : sequence of array_like, each shape (11,)
+    names : sequence of str
+        For messages.
+
+    Raises
+    ------
+    CalibrationError
+        A camera whose coefficients are all zero or whose projection matrix is rank-deficient;
+        or, with two or more perspective cameras, a camera that sees the volume (the point
+        nearest to every camera's optical axis) behind it while the others see it in front.
+        The message names the camera.
+
+    Notes
+    -----
+    The depth of a point ``X`` in camera ``P = [M | p4]`` has the sign of
+    ``det(M) · (m3 · X + p34)`` (Hartley & Zisserman, "Multiple View Geometry", 6.2.3). A
+    left-handed calibration frame flips that sign for every camera alike, so only a camera whose
+    sign differs from the others' is rejected (with two cameras in disagreement, the one that
+    sees the volume behind it in a right-handed frame).
+    """
+    mats = []
+    for name, dlt in zip(names, dlts, strict=True):
+        p = dlt_to_matrix(np.asarray(dlt, dtype=float))
+        if not np.any(np.asarray(dlt, dtype=float)):
+            raise CalibrationError(f"camera {name!r}: the DLT coefficients are all zero")
+        sv = np.linalg.svd(p, compute_uv=False)
+        if not sv[0] > 0 or sv[2] / sv[0] < RANK_TOL:
+            raise CalibrationError(f"camera {name!r}: degenerate DLT (its projection matrix "
+                                   "has rank < 3: it maps space onto a line or a point)")
+        mats.append(p)
+    persp = [(n, p) for n, p in zip(names, mats, strict=True)
+             if abs(np.linalg.det(p[:, :3])) > RANK_TOL * np.linalg.norm(p[:, :3]) ** 3]
+    if len(persp) < 2:
+        return
+    # the volume: least-squares point nearest to every optical axis (centre C, direction m3)
+    a, b = np.zeros((3, 3)), np.zeros(3)
+    centres = []
+    for _, p in persp:
+        c = -np.linalg.solve(p[:, :3], p[:, 3])
+        d = p[2, :3] / np.linalg.norm(p[2, :3])
+        q = np.eye(3) - np.outer(d, d)
+        a += q
+        b += q @ c
+        centres.append(c)
+    if np.linalg.cond(a) > 1e12:  # parallel optical axes: no common volume to test
+        return
+    x0 = np.linalg.solve(a, b)
+    sign = np.array([np.sign(np.linalg.det(p[:, :3])) * (p[2, :3] @ x0 + p[2, 3])
+                     for _, p in persp])
+    front = sign > 0
+    behind = [n for (n, _), f in zip(persp, front, strict=True)
+              if not f] if front.sum() >= len(front) / 2 else \
+        [n for (n, _), f in zip(persp, front, strict=True) if f]
+    if behind and len(behind) < len(persp):
+        raise CalibrationError(
+            f"camera {behind[0]!r}: the volume the other cameras look at "
+            f"({', '.join(f'{v:.4g}' for v in x0)}) lies behind it (a wrong or mislabelled "
+            "DLT?)")
 
 
 def decompose(dlt: np.ndarray) -> Pinhole:

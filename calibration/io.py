@@ -19,6 +19,7 @@ import numpy as np
 import pandas as pd
 
 from .conventions import OPENCV, PixelConvention, convert_dlt, convert_points
+from .dlt import check_rig
 from .errors import CalibrationError
 from .model import Calibration, Camera
 
@@ -219,11 +220,19 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
             }
             cameras.append(Camera(name, dlt, width, height, stats))
         except (CalibrationError, TypeError, ValueError) as exc:
-            raise CalibrationError(f"{where}: {exc}") from None
+            raise CalibrationError(f"{where}: {_unprefixed(exc, name)}") from None
     try:
-        return Calibration(tuple(cameras), up=doc.get("up", [0.0, 0.0, 1.0]), units=units)
+        calib = Calibration(tuple(cameras), up=doc.get("up", [0.0, 0.0, 1.0]), units=units)
+        check_rig([c.dlt for c in calib.cameras], calib.names)
     except CalibrationError as exc:
         raise CalibrationError(f"{path}: {exc}") from None
+    return calib
+
+
+def _unprefixed(exc: Exception, name: str) -> str:
+    """An error's message without the ``camera 'NAME': `` its caller is about to add."""
+    msg, prefix = str(exc), f"camera {name!r}: "
+    return msg[len(prefix):] if msg.startswith(prefix) else msg
 
 
 def _image_sizes(sizes, names):
@@ -294,10 +303,16 @@ def read_hedrick_csv(
         w, h = sizes[name]
         try:
             dlt = convert_dlt(table[:, j], convention, OPENCV, h)
+            cams.append(Camera(name, dlt, w, h))
         except CalibrationError as exc:
-            raise CalibrationError(f"{path}: camera {name!r}: {exc}") from None
-        cams.append(Camera(name, dlt, w, h))
-    return Calibration(tuple(cams))
+            raise CalibrationError(f"{path}: camera {name!r}: {_unprefixed(exc, name)}") \
+                from None
+    try:
+        calib = Calibration(tuple(cams))
+        check_rig([c.dlt for c in calib.cameras], calib.names)
+    except CalibrationError as exc:
+        raise CalibrationError(f"{path}: {exc}") from None
+    return calib
 
 
 def write_hedrick_csv(

@@ -2,14 +2,19 @@ import numpy as np
 import pytest
 
 from calibration import (
+    Calibration,
     CalibrationError,
+    Camera,
+    check_rig,
     decompose,
     dlt_from_matrix,
     dlt_from_pinhole,
     dlt_to_matrix,
     fit_dlt,
     project,
+    read_calibration,
     triangulate,
+    write_calibration,
 )
 
 
@@ -148,3 +153,41 @@ def test_matrix_round_trip_and_degenerate_origin():
     p[2, 3] = 0.0
     with pytest.raises(CalibrationError, match="focal plane"):
         dlt_from_matrix(p)
+
+
+def _with(rig, k, dlt):
+    cams = list(rig.cameras)
+    cams[k] = Camera(cams[k].name, dlt, cams[k].width, cams[k].height)
+    return Calibration(tuple(cams), up=rig.up)
+
+
+def test_check_rig_accepts_real_rigs_and_mirrored_frames(rig):
+    check_rig([c.dlt for c in rig.cameras], rig.names)
+    # a left-handed calibration frame (x negated) flips every camera's depth alike: accepted
+    flip = np.diag([-1.0, 1.0, 1.0, 1.0])
+    mirrored = [dlt_from_matrix(dlt_to_matrix(c.dlt) @ flip) for c in rig.cameras]
+    check_rig(mirrored, rig.names)
+
+
+def test_check_rig_rejects_degenerate_and_backward_cameras(rig, tmp_path):
+    names = rig.names
+    dlts = [c.dlt for c in rig.cameras]
+    with pytest.raises(CalibrationError, match="camera 'xz': the DLT coefficients are all zero"):
+        check_rig([dlts[0], np.zeros(11), dlts[2]], names)
+    flat = dlt_to_matrix(dlts[1]).copy()
+    flat[1] = 2 * flat[0]  # rows dependent: rank 2
+    flat[2] = flat[0] + flat[1]
+    flat = flat / flat[2, 3]
+    with pytest.raises(CalibrationError, match="camera 'xz': degenerate DLT"):
+        check_rig([dlts[0], dlt_from_matrix(flat), dlts[2]], names)
+    # camera yz turned round on the spot: it looks away from the fly
+    p = decompose(dlts[2])
+    turn = np.diag([-1.0, 1.0, -1.0])  # half turn about the camera's own y axis
+    back = dlt_from_pinhole(p.K, turn @ p.R, p.C)
+    with pytest.raises(CalibrationError, match=r"camera 'yz': the volume .* lies behind it"):
+        check_rig([dlts[0], dlts[1], back], names)
+    # ... and a calibration file holding it is rejected when read, naming the camera once
+    write_calibration(tmp_path / "c.toml", _with(rig, 2, back))
+    with pytest.raises(CalibrationError, match=r"c.toml: camera 'yz': the volume") as err:
+        read_calibration(tmp_path / "c.toml")
+    assert str(err.value).count("'yz'") == 1
