@@ -110,8 +110,8 @@ def _redraw_report(out: Path) -> str:
 
 
 def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | None = None,
-                calibration=None, overwrite: bool = False, progress: bool = False,
-                export_hull: bool = False) -> MovieOutcome:
+                calibration=None, cameras=None, overwrite: bool = False,
+                progress: bool = False, export_hull: bool = False) -> MovieOutcome:
     """Process one movie unless its outputs are complete and current; never raises for bad
     input (the outcome says what went wrong)."""
     cfg = config or ReconstructionConfig()
@@ -120,7 +120,7 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
     try:
         recover_outputs(out_root / movie.name)
         if not overwrite:
-            with open_movie(movie, calibration) as m:
+            with open_movie(movie, calibration, cameras) as m:
                 key = input_key(m, cfg)
             if outputs_current(out_root / movie.name, key):
                 trace.unlink(missing_ok=True)
@@ -129,7 +129,7 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
                     msg += _redraw_report(out_root / movie.name)
                 return MovieOutcome(movie, "skipped", msg, 0.0)
         res = process_movie(movie, out_root, config=cfg, calibration=calibration,
-                            progress=progress, export_hull=export_hull)
+                            cameras=cameras, progress=progress, export_hull=export_hull)
     except (InputError, OSError) as exc:
         log.error("%s", exc)
         return MovieOutcome(movie, "failed", str(exc).splitlines()[0],
@@ -146,8 +146,8 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
 
 
 def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
-                calibration=None, overwrite: bool = False, progress: bool = False,
-                export_hull: bool = False, workers: int = 1,
+                calibration=None, cameras=None, overwrite: bool = False,
+                progress: bool = False, export_hull: bool = False, workers: int = 1,
                 scheduler: str | None = None) -> list[MovieOutcome]:
     """Process every movie under ``paths`` into ``out_root``; never stops at a failure.
 
@@ -161,7 +161,8 @@ def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
     """
     out_root = Path(out_root)
     movies = find_movies(paths)
-    kw = dict(config=config, calibration=calibration, overwrite=overwrite,
+    _check_output(out_root)
+    kw = dict(config=config, calibration=calibration, cameras=cameras, overwrite=overwrite,
               export_hull=export_hull)
     if scheduler is not None:
         outcomes = _on_cluster(scheduler, movies, out_root, progress, kw)
@@ -189,6 +190,19 @@ def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
     _write_summary(out_root, outcomes)
     _experiment_report(out_root)
     return outcomes
+
+
+def _check_output(out_root: Path) -> None:
+    """Fail before any work when the output folder cannot be made or written."""
+    import tempfile
+
+    try:
+        out_root.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=out_root):
+            pass
+    except OSError as exc:
+        raise InputError(f"{out_root}: cannot write the outputs here "
+                         f"({exc.strerror or type(exc).__name__})") from None
 
 
 def _result(future, movie: Path, out_root: Path) -> MovieOutcome:

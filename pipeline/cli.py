@@ -336,18 +336,22 @@ def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pu
 @click.option("--scheduler", default=None, metavar="ADDRESS",
               help="Run the movies on this Dask distributed scheduler (e.g. "
                    "tcp://host:8786); its workers must see the same paths.")
+@click.option("--cameras", "names", default=None, metavar="NAMES",
+              help="Calibrated cameras to use, e.g. xy,xz (default: all, three or more, "
+                   "and every camera file of a movie must be calibrated).")
 @click.option("--export-hull", is_flag=True,
               help="Also save the voxel hull of every frame (OUT/MOVIE/hull/*.npz).")
 @user_errors
-def process(paths, out, calibration, config_path, overwrite, workers, scheduler, export_hull):
+def process(paths, out, calibration, config_path, overwrite, workers, scheduler, names,
+            export_hull):
     """Reconstruct 12-DOF kinematics from movie directories (or folders of them)."""
     from .batch import process_all
     from .config import read_config
 
     cfg = read_config(config_path)
     outcomes = process_all(paths, out, config=cfg, calibration=calibration,
-                           overwrite=overwrite, progress=True, export_hull=export_hull,
-                           workers=workers, scheduler=scheduler)
+                           cameras=_names(names), overwrite=overwrite, progress=True,
+                           export_hull=export_hull, workers=workers, scheduler=scheduler)
     width = max(len(o.movie.name) for o in outcomes)
     for o in outcomes:
         click.echo(f"{o.movie.name:{width}s}  {o.status:7s}  {o.message}")

@@ -247,21 +247,76 @@ class Movie:
         return idx, [list(fs) for fs in zip(*per_cam, strict=True)]
 
 
-def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = None) -> Movie:
-    """Open a movie directory: metadata, calibration, one reader per calibrated camera.
+#: Cameras a movie needs unless the user names the cameras to use.
+MIN_CAMERAS = 3
+
+
+def _camera_entries(folder: Path) -> list[Path]:
+    """The entries of a movie directory that hold a camera's frames."""
+    return sorted(p for p in folder.iterdir() if not p.name.startswith(".") and (
+        (p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES) or
+        (p.is_dir() and any(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir()))))
+
+
+def _select_cameras(path: Path, calib: Calibration, calib_path: Path,
+                    cameras) -> Calibration:
+    """The calibration's cameras to use: all of them (three or more, and every camera file
+    of the movie calibrated), or those named."""
+    if cameras is not None:
+        names = tuple(cameras)
+        unknown = [n for n in names if n not in calib.names]
+        if unknown:
+            raise InputError(f"{calib_path}: no camera {', '.join(map(repr, unknown))} "
+                             f"(cameras: {', '.join(calib.names)})")
+        if len(set(names)) < 2:
+            raise InputError(f"{path}: at least two cameras are needed, got "
+                             f"{', '.join(names)}")
+        return Calibration(tuple(c for c in calib.cameras if c.name in names), up=calib.up,
+                           units=calib.units)
+    stray = [p.name for p in _camera_entries(path)
+             if not any((p.stem if p.is_file() else p.name) == n or
+                        (p.stem if p.is_file() else p.name).startswith(f"{n}_")
+                        for n in calib.names)]
+    if stray:
+        raise InputError(f"{path}: {', '.join(stray)} matches no camera of {calib_path} "
+                         f"(cameras: {', '.join(calib.names)}); calibrate it, or choose the "
+                         "cameras with --cameras")
+    if len(calib.cameras) < MIN_CAMERAS:
+        raise InputError(f"{calib_path}: {len(calib.cameras)} camera(s) "
+                         f"({', '.join(calib.names)}); {MIN_CAMERAS} are needed unless "
+                         "--cameras names the ones to use")
+    return calib
+
+
+def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = None,
+               cameras=None) -> Movie:
+    """Open a movie directory: metadata, calibration, one reader per camera.
+
+    Parameters
+    ----------
+    path : path-like
+        The movie directory.
+    calibration : path-like, optional
+        A calibration file to use instead of the movie's (or its parent folder's).
+    cameras : sequence of str, optional
+        The calibrated cameras to use (two or more). By default every camera of the
+        calibration, which must have three or more, and every camera file of the movie must
+        belong to one of them.
 
     Raises
     ------
     InputError
-        Not a folder, bad ``movie.toml``, no calibration, a camera without its file, an
-        unreadable file, cameras with different frame counts or image sizes that contradict
-        the calibration. The message names the file and the problem.
+        Not a folder, bad ``movie.toml``, no calibration, a camera without its file, a camera
+        file without its camera, too few cameras, an unreadable file, cameras with different
+        frame counts or image sizes that contradict the calibration. The message names the
+        file and the problem.
     """
     path = Path(path)
     if not path.is_dir():
         raise InputError(f"{path}: not a movie directory")
     info = read_movie_toml(path / "movie.toml")
     calib, calib_path = _find_calibration(path, info, calibration)
+    calib = _select_cameras(path, calib, calib_path, cameras)
     files = find_camera_files(path, calib.names)
     readers: dict[str, CameraReader] = {}
     try:
@@ -270,8 +325,8 @@ def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = 
             readers[cam.name] = r
             if cam.width is not None and cam.height is not None and \
                     (r.shape[1], r.shape[0]) != (cam.width, cam.height):
-                raise InputError(f"{r.path}: frames are {r.shape[1]}x{r.shape[0]} but "
-                                 f"{calib_path} says {cam.width}x{cam.height} for {cam.name}")
+                raise InputError(f"{r.path}: frames are {r.shape[1]}×{r.shape[0]} (W×H) but "
+                                 f"{calib_path} says {cam.width}×{cam.height} for {cam.name}")
         counts = {n: len(r) for n, r in readers.items()}
         if len(set(counts.values())) > 1:
             raise InputError(f"{path}: cameras have different frame counts: "

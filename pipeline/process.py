@@ -231,7 +231,8 @@ def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: st
 
 def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                   config: ReconstructionConfig | None = None,
-                  calibration: str | os.PathLike | None = None, progress: bool = False,
+                  calibration: str | os.PathLike | None = None, cameras=None,
+                  progress: bool = False,
                   export_hull: bool = False) -> ProcessResult:
     """Reconstruct one movie directory into ``OUT_ROOT/NAME/``.
 
@@ -243,7 +244,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
     """
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
-    with open_movie(path, calibration) as movie:
+    with open_movie(path, calibration, cameras) as movie:
         out = Path(out_root) / movie.name
         recover_outputs(out)
         stage, _ = _staging(out)

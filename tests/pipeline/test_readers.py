@@ -104,7 +104,7 @@ def test_camera_files_by_name(tmp_path):
     ("missing", "no movie file for camera 'yz'"),
     ("counts", "different frame counts"),
     ("truncated", "OpenCV cannot open|no readable frame"),
-    ("names", "no movie file for camera"),
+    ("names", "cam_xy.avi, cam_xz.avi, cam_yz.avi matches no camera"),
     ("toml", "fps must be positive"),
     ("typo", "unknown key"),
     ("nocalib", "no calibration.toml"),
@@ -165,3 +165,47 @@ def test_image_folder_movies_are_found(tmp_path, rng):
             for f in _frames(rng, n=3):
                 w.write(f)
     assert [m.name for m in find_movies([tmp_path / "exp"])] == ["m7"]
+
+
+def test_every_camera_file_needs_its_camera(tmp_path, rng):
+    from calibration import Calibration, read_calibration
+
+    d = _movie(tmp_path, rng)
+    calib = read_calibration(d / "calibration.toml")
+    two = Calibration(calib.cameras[:2], up=calib.up)
+    write_calibration(d / "calibration.toml", two)  # yz left out of the calibration
+    with pytest.raises(InputError, match=r"yz.avi matches no camera of .*calibration.toml "
+                                         r"\(cameras: xy, xz\)"):
+        open_movie(d)
+    with open_movie(d, cameras=("xy", "xz")) as m:  # unless the cameras are named
+        assert list(m.readers) == ["xy", "xz"] and m.calibration.names == ("xy", "xz")
+    (d / "yz.avi").unlink()
+    with pytest.raises(InputError, match=r"2 camera\(s\) \(xy, xz\); 3 are needed unless "
+                                         "--cameras"):
+        open_movie(d)
+    with pytest.raises(InputError, match="no camera 'yz'"):
+        open_movie(d, cameras=("xy", "yz"))
+    with pytest.raises(InputError, match="at least two cameras"):
+        open_movie(d, cameras=("xy",))
+
+
+def test_a_frame_size_against_the_calibration_is_w_by_h(tmp_path, rng):
+    from calibration import Calibration, Camera, read_calibration
+
+    d = _movie(tmp_path, rng)
+    calib = read_calibration(d / "calibration.toml")
+    cams = [Camera(c.name, c.dlt, 60, 48) if c.name == "xz" else c for c in calib.cameras]
+    write_calibration(d / "calibration.toml", Calibration(tuple(cams), up=calib.up))
+    with pytest.raises(InputError, match=r"xz.avi: frames are 64×48 \(W×H\) but .* says "
+                                         r"60×48 for xz"):
+        open_movie(d)
+
+
+def test_an_unwritable_output_fails_before_any_work(tmp_path, rng):
+    from pipeline.batch import process_all
+
+    d = _movie(tmp_path, rng)
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    with pytest.raises(InputError, match=r"file/out: cannot write the outputs here"):
+        process_all([d], blocker / "out")
