@@ -331,6 +331,10 @@ def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = 
         if len(set(counts.values())) > 1:
             raise InputError(f"{path}: cameras have different frame counts: "
                              + ", ".join(f"{files[n].name} {c}" for n, c in counts.items()))
+        firsts = {n: r.first_frame for n, r in readers.items()}
+        if len(set(firsts.values())) > 1:
+            raise InputError(f"{path}: cameras start at different frame numbers: "
+                             + ", ".join(f"{files[n].name} {f}" for n, f in firsts.items()))
     except BaseException:
         for r in readers.values():
             r.close()

@@ -10,6 +10,7 @@ Frames are 2D ``uint8`` (or ``uint16``) arrays, row 0 at the top (OpenCV convent
 from __future__ import annotations
 
 import os
+import re
 import shutil
 from collections.abc import Iterator
 from pathlib import Path
@@ -104,16 +105,41 @@ class FrameWriter:
         self.close(ok=exc_type is None)
 
 
-def _numbered_images(folder: Path) -> list[Path]:
-    files = [p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES]
+_LAST_NUMBER = re.compile(r"(\d+)(?!.*\d)")
+
+
+def _numbered_images(folder: Path) -> tuple[list[Path], int]:
+    """A folder's frames in order of the number in their names (its last run of digits:
+    ``xy_000123.png`` is frame 123), and the first frame's number.
+
+    Raises
+    ------
+    InputError
+        No images, an image without a number, two images with one number, or a gap in the
+        numbers (each named).
+    """
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in IMAGE_SUFFIXES
+                   and not p.name.startswith("."))
     if not files:
         raise InputError(f"{folder}: no .png/.tif/.bmp frames in this folder")
-
-    def key(p: Path):
-        digits = "".join(ch for ch in p.stem if ch.isdigit())
-        return (int(digits) if digits else -1, p.name)
-
-    return sorted(files, key=key)
+    numbered = {}
+    for p in files:
+        m = _LAST_NUMBER.search(p.stem)
+        if m is None:
+            raise InputError(f"{p}: no frame number in the file name (frames must be numbered, "
+                             "e.g. 000123.png)")
+        n = int(m.group(1))
+        if n in numbered:
+            raise InputError(f"{folder}: frame {n} twice ({numbered[n].name}, {p.name})")
+        numbered[n] = p
+    numbers = sorted(numbered)
+    gaps = np.flatnonzero(np.diff(numbers) != 1)
+    if len(gaps):
+        lost = numbers[gaps[0]] + 1
+        n_lost = sum(numbers[i + 1] - numbers[i] - 1 for i in gaps)
+        raise InputError(f"{folder}: frame {lost} is missing (frames {numbers[0]}..{numbers[-1]}"
+                         f", {n_lost} missing in all)")
+    return [numbered[n] for n in numbers], numbers[0]
 
 
 def iter_frames(path: str | os.PathLike) -> Iterator[np.ndarray]:
@@ -144,6 +170,9 @@ class CameraReader:
         Significant bits per pixel (12 for a 12-bit camera stored in 16 bits).
     fps : float or None
         The frame rate the file records, if it records one.
+    first_frame : int
+        The number of the first frame: from the names of an image folder, the first image
+        number of a ``.cine`` (negative before the trigger), 0 for a video.
     """
 
     path: Path
@@ -152,6 +181,7 @@ class CameraReader:
     dtype: np.dtype
     bit_depth: int
     fps: float | None = None
+    first_frame: int = 0
 
     def __len__(self) -> int:
         return self.n_frames
@@ -270,7 +300,7 @@ class FolderReader(CameraReader):
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
-        self.files = _numbered_images(self.path)
+        self.files, self.first_frame = _numbered_images(self.path)
         self.n_frames = len(self.files)
         first = self.read(0)
         self.shape, self.dtype = first.shape, first.dtype
@@ -322,6 +352,7 @@ class CineReader(CameraReader):
         self.bit_depth = int(setup.get("real_bpp") or 8 * self.dtype.itemsize)
         rate = float(setup.get("frame_rate") or 0)
         self.fps = rate if rate > 0 else None
+        self.first_frame = int(self._cine.header_dict.get("first_image_no", 0))
         first = self.read(0)
         if first.ndim != 2:
             raise InputError(f"{self.path}: colour .cine files are not supported")

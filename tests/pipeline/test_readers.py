@@ -49,6 +49,7 @@ def test_real_cine_orientation_and_bit_depth(shared_data):
     with CineReader(path) as r:
         assert len(r) == 15 and r.shape == (256, 256) and r.dtype == np.uint16
         assert r.bit_depth == 12 and r.fps == 90000
+        assert r.first_frame == -5417  # numbered from the trigger (the header's first image)
         f = r.read(0).astype(float)
         assert f.max() <= 4095
         # Phantom stores rows bottom-up; rows come back top-down: the dark rod of this movie
@@ -209,3 +210,53 @@ def test_an_unwritable_output_fails_before_any_work(tmp_path, rng):
     blocker.write_text("not a folder")
     with pytest.raises(InputError, match=r"file/out: cannot write the outputs here"):
         process_all([d], blocker / "out")
+
+
+def _folder_movie(tmp_path, rng, numbers: dict):
+    """A movie of PNG folders whose files carry the given frame numbers (per camera)."""
+    d = tmp_path / "pngs"
+    d.mkdir()
+    write_calibration(d / "calibration.toml", lab_rig(seed=1, size=(64, 48)))
+    frames = _frames(rng, n=1 + max(max(v) for v in numbers.values()))
+    for cam, nums in numbers.items():
+        (d / cam).mkdir()
+        for n in nums:
+            cv2.imwrite(str(d / cam / f"{cam}_C001S0001_{n:06d}.png"), frames[n])
+    return d, frames
+
+
+def test_image_folders_are_matched_by_frame_number(tmp_path, rng):
+    ok = list(range(3, 15))
+    d, frames = _folder_movie(tmp_path, rng, {"xy": ok, "xz": ok, "yz": ok})
+    with open_movie(d) as m:
+        assert m.n_frames == 12 and all(r.first_frame == 3 for r in m.readers.values())
+        np.testing.assert_array_equal(m.read(2)[0], frames[5])
+
+
+@pytest.mark.parametrize("numbers, message", [
+    # one camera missing frame 7 but holding an extra one (same count): not a frame late
+    ({"xz": [*range(3, 7), *range(8, 16)]}, r"pngs/xz: frame 7 is missing \(frames 3..15, "
+                                            r"1 missing in all\)"),
+    ({"xz": list(range(4, 16))}, r"start at different frame numbers: xy 3, xz 4, yz 3"),
+])
+def test_cameras_out_of_step_are_errors(tmp_path, rng, numbers, message):
+    ok = list(range(3, 15))
+    d, _ = _folder_movie(tmp_path, rng, {"xy": ok, "yz": ok, **numbers})
+    with pytest.raises(InputError, match=message):
+        open_movie(d)
+
+
+def test_frame_names_need_one_number_each(tmp_path, rng):
+    d = tmp_path / "f"
+    d.mkdir()
+    img = _frames(rng, n=1)[0]
+    for name in ("a_3.png", "b_4.png"):
+        cv2.imwrite(str(d / name), img)
+    assert FolderReader(d).first_frame == 3
+    cv2.imwrite(str(d / "c_003.png"), img)
+    with pytest.raises(InputError, match=r"f: frame 3 twice \(a_3.png, c_003.png\)"):
+        FolderReader(d)
+    (d / "c_003.png").unlink()
+    cv2.imwrite(str(d / "extra.png"), img)
+    with pytest.raises(InputError, match=r"extra.png: no frame number in the file name"):
+        FolderReader(d)
