@@ -157,3 +157,20 @@ def test_read_points_csv_errors(tmp_path):
     path.write_text("a,b,c\n1,2,3\n")
     with pytest.raises(CalibrationError, match="first columns must be x, y, z"):
         read_points_csv(path)
+
+
+def test_a_failed_write_names_the_users_file(tmp_path):
+    from calibration.io import atomic_write_text
+
+    (tmp_path / "plain").write_text("a file, not a folder")
+    target = tmp_path / "plain" / "summary.json"
+    with pytest.raises(OSError) as err:
+        atomic_write_text(target, "{}")
+    assert err.value.filename == str(target) and ".tmp" not in str(err.value)
+    os_target = tmp_path / "out"
+    os_target.mkdir()
+    (os_target / "summary.json").mkdir()  # a folder where the file should go
+    with pytest.raises(OSError) as err:
+        atomic_write_text(os_target / "summary.json", "{}")
+    assert err.value.filename == str(os_target / "summary.json")
+    assert [p.name for p in os_target.iterdir()] == ["summary.json"]  # no temporary left
