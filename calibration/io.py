@@ -11,6 +11,7 @@ import os
 import re
 import tempfile
 import tomllib
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -88,6 +89,8 @@ def read_toml(path: str | os.PathLike, error=CalibrationError, what: str = "file
         raise error(f"{path}: {what} not found") from None
     except tomllib.TOMLDecodeError as exc:
         raise error(f"{path}: not valid TOML ({exc})") from None
+    except UnicodeDecodeError:
+        raise error(f"{path}: not valid TOML (not UTF-8 text)") from None
     except OSError as exc:
         raise error(f"{path}: cannot read ({exc.strerror})") from None
 
@@ -286,7 +289,9 @@ def read_hedrick_csv(
     """
     path = Path(path)
     try:
-        table = np.loadtxt(path, delimiter=",", ndmin=2)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)  # an empty file: the shape says so
+            table = np.loadtxt(path, delimiter=",", ndmin=2)
     except FileNotFoundError:
         raise CalibrationError(f"{path}: coefficient file not found") from None
     except (ValueError, OSError) as exc:

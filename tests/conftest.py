@@ -120,3 +120,66 @@ def sample_outputs(tmp_path_factory, without_extras):
     out = tmp_path_factory.mktemp("sample-run") / "out"
     proc = without_extras.run(["process", SAMPLE, "-o", out], cwd=out.parent)
     return SimpleNamespace(out=out, movie=out / SAMPLE.name, proc=proc)
+
+
+def _corrupted(data: bytes):
+    """A hypothesis strategy: ``data`` truncated, partly zero-filled or with bits flipped."""
+    from hypothesis import strategies as st
+
+    n = len(data)
+
+    def zero(span):
+        b = bytearray(data)
+        b[span[0]:span[0] + span[1]] = bytes(len(b[span[0]:span[0] + span[1]]))
+        return bytes(b)
+
+    def flip(bits):
+        b = bytearray(data)
+        for i in bits:
+            b[i // 8] ^= 1 << (i % 8)
+        return bytes(b)
+
+    return st.one_of(st.integers(0, n - 1).map(lambda k: data[:k]),
+                     st.tuples(st.integers(0, n - 1), st.integers(1, max(1, n // 4))).map(zero),
+                     st.lists(st.integers(0, 8 * n - 1), min_size=1, max_size=16).map(flip))
+
+
+def _own_error_or_success(fn, errors) -> None:
+    """Run ``fn``: it may succeed or raise one of ``errors`` with a one-line message, nothing
+    else (no traceback of another kind reaches a user)."""
+    try:
+        fn()
+    except errors as exc:
+        assert "\n" not in str(exc) and str(exc), repr(exc)
+
+
+@pytest.fixture(scope="session")
+def fuzz():
+    """Fuzzing helpers: ``.corrupted(data)`` (a strategy of damaged copies of ``data``),
+    ``.check(fn, errors)`` and ``.run(test, examples)`` (a hypothesis test of one drawn value,
+    seeded, no example database)."""
+    return SimpleNamespace(corrupted=_corrupted, check=_own_error_or_success, run=_fuzz_run)
+
+
+#: Fuzz examples per target: a few in the default suite, many under ``-m slow``.
+FUZZ_EXAMPLES = [pytest.param(12, id="short"),
+                 pytest.param(300, id="long", marks=pytest.mark.slow)]
+
+
+def _fuzz_run(strategy, body, examples: int) -> None:
+    from hypothesis import HealthCheck, given, seed, settings
+
+    @seed(20151215)
+    @settings(max_examples=examples, deadline=None, database=None,
+              suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+    @given(strategy)
+    def run(value):
+        body(value)
+
+    run()
+
+
+@pytest.fixture(params=FUZZ_EXAMPLES)
+def fuzz_examples(request):
+    """How many damaged inputs a fuzz test tries."""
+    return request.param
