@@ -219,3 +219,49 @@ def test_a_missing_report_is_redrawn(experiment, first_run, tmp_path):
     assert got.status == "skipped" and got.message.endswith("report.png redrawn")
     assert (out / "fly1" / "report.png").stat().st_size > 10_000
     assert not (out / "fly1" / "moved.csv").exists()  # the folder was replaced whole
+
+
+KILL_MOMENTS = [pytest.param(2, id="short"), pytest.param(8, id="long", marks=pytest.mark.slow)]
+
+
+@pytest.mark.parametrize("kills", KILL_MOMENTS)
+def test_a_batch_killed_at_any_moment_resumes_to_the_same_results(experiment, serial, tmp_path,
+                                                                    rng, kills):
+    import signal
+    import subprocess
+    import sys
+
+    from pipeline.process import outputs_complete
+
+    settings = tmp_path / "fast.toml"
+    settings.write_text("".join(f"{k} = {v}\n" for k, v in
+                                (("background_frames", FAST.background_frames),
+                                 ("hinge_frames", FAST.hinge_frames))))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-c", "from pipeline.cli import main; main()", "process",
+           str(experiment / "day1"), "-o", str(out), "--config", str(settings)]
+
+    def same_as_uninterrupted(folder: Path, name: str) -> None:
+        assert outputs_complete(folder), sorted(p.name for p in folder.iterdir())
+        pd.testing.assert_frame_equal(pd.read_csv(folder / "kinematics.csv"),
+                                      pd.read_csv(serial / name / "kinematics.csv"))
+
+    for k, moment in enumerate(rng.uniform(0.5, 9.0, kills)):
+        # every other run redoes finished movies, so that kills also hit a replacement
+        p = subprocess.Popen(cmd + (["--overwrite"] if k % 2 else []), start_new_session=True,
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        try:
+            p.wait(timeout=moment)
+        except subprocess.TimeoutExpired:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+        for name in ("fly1", "fly2"):  # nothing, the old complete set or the new one
+            if (out / name).exists():
+                same_as_uninterrupted(out / name, name)
+            elif (out / f".{name}.old").exists():
+                same_as_uninterrupted(out / f".{name}.old", name)
+    done = subprocess.run(cmd, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-2000:]
+    for name in ("fly1", "fly2"):
+        same_as_uninterrupted(out / name, name)
+    assert set(pd.read_csv(out / "batch_summary.csv").status) <= {"done", "skipped"}
