@@ -347,6 +347,16 @@ class CineReader(CameraReader):
             raise InputError(f"{self.path}: not a readable Phantom .cine ({exc})") from None
         if self.n_frames <= 0:
             raise InputError(f"{self.path}: the .cine holds no frames")
+        # a damaged header can claim more or larger images than the file holds
+        size = self.path.stat().st_size
+        try:
+            locs = np.asarray(self._cine.image_locations, dtype=np.int64)
+        except (AttributeError, TypeError, ValueError, OverflowError):
+            locs = np.array([-1])
+        if len(locs) != self.n_frames or locs.min() < 0 or locs.max() >= size or \
+                int(w) * int(h) <= 0 or int(w) * int(h) > size:
+            raise InputError(f"{self.path}: damaged .cine (its header claims {self.n_frames} "
+                             f"images of {w}×{h} px, more than its {size} bytes hold)")
         self.shape = (int(h), int(w))
         self.dtype = np.dtype(self._cine.pixel_type)
         self.bit_depth = int(setup.get("real_bpp") or 8 * self.dtype.itemsize)

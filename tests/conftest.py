@@ -167,16 +167,31 @@ FUZZ_EXAMPLES = [pytest.param(12, id="short"),
 
 
 def _fuzz_run(strategy, body, examples: int) -> None:
+    import signal
+
     from hypothesis import HealthCheck, given, seed, settings
+
+    def hang(signum, frame):
+        raise TimeoutError(f"no answer within {FUZZ_HANG_S} s: a hang")
 
     @seed(20151215)
     @settings(max_examples=examples, deadline=None, database=None,
               suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
     @given(strategy)
     def run(value):
-        body(value)
+        old = signal.signal(signal.SIGALRM, hang)
+        signal.alarm(FUZZ_HANG_S)
+        try:
+            body(value)
+        finally:
+            signal.alarm(0)
+            signal.signal(signal.SIGALRM, old)
 
     run()
+
+
+#: A damaged input that keeps a reader busy this long counts as a hang (a failure).
+FUZZ_HANG_S = 20
 
 
 @pytest.fixture(params=FUZZ_EXAMPLES)
