@@ -74,11 +74,7 @@ def test_batch_isolates_failures_and_resumes(experiment, first_run, tmp_path):
     movie_toml.write_text(movie_toml.read_text() + "\n# edited\n")
     third = {o.movie.name: o.status for o in process_all([exp], out, config=FAST)}
     assert third["fly1"] == "skipped" and third["fly2"] == "done"
-    # ... and one whose outputs are incomplete
-    (out / "fly1" / "summary.json").unlink()
-    fourth = {o.movie.name: o.status for o in process_all([exp], out, config=FAST)}
-    assert fourth["fly1"] == "done" and fourth["fly2"] == "skipped"
-    assert (out / "fly1" / "summary.json").exists()
+    # (a movie whose outputs are incomplete is redone: test_a_missing_report_is_redrawn)
 
 
 def _same_kinematics(a, b):
@@ -221,12 +217,16 @@ def test_a_missing_report_is_redrawn(experiment, first_run, tmp_path):
     assert not (out / "fly1" / "moved.csv").exists()  # the folder was replaced whole
 
 
-KILL_MOMENTS = [pytest.param(2, id="short"), pytest.param(8, id="long", marks=pytest.mark.slow)]
+#: (kills, earliest and latest moment in s): by default one kill while a movie is being
+#: processed (after the ~2 s start-up); under -m slow eight, from start-up to the end.
+KILL_MOMENTS = [pytest.param(1, 2.5, 6.0, id="short"),
+                pytest.param(8, 0.5, 10.0, id="long", marks=pytest.mark.slow)]
 
 
-@pytest.mark.parametrize("kills", KILL_MOMENTS)
+@pytest.mark.parametrize("kills, earliest, latest", KILL_MOMENTS)
 def test_a_batch_killed_at_any_moment_resumes_to_the_same_results(experiment, serial, tmp_path,
-                                                                    rng, kills):
+                                                                    rng, kills, earliest,
+                                                                    latest):
     import signal
     import subprocess
     import sys
@@ -246,9 +246,12 @@ def test_a_batch_killed_at_any_moment_resumes_to_the_same_results(experiment, se
         pd.testing.assert_frame_equal(pd.read_csv(folder / "kinematics.csv"),
                                       pd.read_csv(serial / name / "kinematics.csv"))
 
-    for k, moment in enumerate(rng.uniform(0.5, 9.0, kills)):
-        # every other run redoes finished movies, so that kills also hit a replacement
-        p = subprocess.Popen(cmd + (["--overwrite"] if k % 2 else []), start_new_session=True,
+    # the first kill hits a run replacing complete outputs; later ones alternate between runs
+    # that start from what the previous kill left and runs that redo finished movies
+    shutil.copytree(serial / "fly1", out / "fly1")
+    shutil.copytree(serial / "fly2", out / "fly2")
+    for k, moment in enumerate(rng.uniform(earliest, latest, kills)):
+        p = subprocess.Popen(cmd + ([] if k % 2 else ["--overwrite"]), start_new_session=True,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
         try:
             p.wait(timeout=moment)

@@ -86,23 +86,23 @@ def test_fly_out_of_view_gives_nan_rows(tmp_path):
     movie.mkdir()
     for f in ("calibration.toml", "movie.toml"):
         (movie / f).write_bytes((SAMPLE / f).read_bytes())
-    for cam in ("xy", "xz", "yz"):  # the sample's first 120 frames
+    for cam in ("xy", "xz", "yz"):  # the sample's first 100 frames
         with VideoReader(SAMPLE / f"{cam}.avi") as r:
-            frames = [r.read(i) for i in range(120)]
+            frames = [r.read(i) for i in range(100)]
         if cam == "xy":  # the fly is gone from this camera: background only
             empty = np.clip(estimate_background(np.stack(frames[::4])), 0, 255)
-            frames[60:80] = [empty.astype(np.uint8)] * 20
+            frames[40:60] = [empty.astype(np.uint8)] * 20
         with FrameWriter(movie / f"{cam}.avi") as w:
             for f in frames:
                 w.write(f)
     res = process_movie(movie, tmp_path / "out", config=FAST, export_hull=True)
     table = pd.read_csv(res.out_dir / "kinematics.csv")
-    assert table.loc[60:79, "x_mm"].isna().all()
+    assert table.loc[40:59, "x_mm"].isna().all()
     hulls = sorted((res.out_dir / "hull").glob("*.npz"))
-    assert len(hulls) == 100  # every frame but the 20 without a fly
+    assert len(hulls) == 80  # every frame but the 20 without a fly
     assert not (res.out_dir.parent / ".gone.partial").exists()
-    assert (table.loc[60:79, "status"] == "no-fly").all()
-    assert table.loc[100:, "body_pitch_deg"].notna().all()
+    assert (table.loc[40:59, "status"] == "no-fly").all()
+    assert table.loc[80:, "body_pitch_deg"].notna().all()
 
 
 def test_cli_process_and_bad_input(tmp_path):
