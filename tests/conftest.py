@@ -83,10 +83,22 @@ def _env() -> dict:
     return env
 
 
+def start_hullrec(args: list[str], cwd: Path) -> subprocess.Popen:
+    """Start ``hullrec ARGS`` (the console script's entry point) with the extras hidden."""
+    return subprocess.Popen([sys.executable, "-c", _MAIN, *map(str, args)], cwd=cwd,
+                            env=_env(), stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+
+
+def finish(proc: subprocess.Popen, timeout: float = 600) -> subprocess.CompletedProcess:
+    """Wait for a started command; its exit status and output."""
+    out, err = proc.communicate(timeout=timeout)
+    return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
+
+
 def run_hullrec(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
     """``hullrec ARGS`` (the console script's entry point) with the extras hidden."""
-    return subprocess.run([sys.executable, "-c", _MAIN, *map(str, args)], cwd=cwd, env=_env(),
-                          capture_output=True, text=True, timeout=600)
+    return finish(start_hullrec(args, cwd))
 
 
 def invoke_many(commands: list[list[str]], cwd: Path) -> dict:
@@ -113,13 +125,28 @@ def without_extras():
     return SimpleNamespace(run=run_hullrec, invoke_many=invoke_many, modules=OPTIONAL_MODULES)
 
 
+@pytest.fixture(scope="session", autouse=True)
+def _sample_run(request, tmp_path_factory):
+    """``hullrec process sample_data/pitch-up -o OUT``, started when the session starts (if a
+    selected test needs it) so that it runs beside the other tests on the second core."""
+    if not any("sample_outputs" in getattr(item, "fixturenames", ())
+               for item in request.session.items):
+        yield None
+        return
+    out = tmp_path_factory.mktemp("sample-run") / "out"
+    proc = start_hullrec(["process", SAMPLE, "-o", out], cwd=out.parent)
+    yield SimpleNamespace(out=out, proc=proc)
+    if proc.poll() is None:  # the session ended first (interrupted, or nothing waited)
+        proc.kill()
+        proc.communicate()
+
+
 @pytest.fixture(scope="session")
-def sample_outputs(tmp_path_factory, without_extras):
+def sample_outputs(_sample_run):
     """``hullrec process sample_data/pitch-up -o OUT`` run once, as a user with a core install
     would (extras hidden): OUT, and the finished process."""
-    out = tmp_path_factory.mktemp("sample-run") / "out"
-    proc = without_extras.run(["process", SAMPLE, "-o", out], cwd=out.parent)
-    return SimpleNamespace(out=out, movie=out / SAMPLE.name, proc=proc)
+    done = finish(_sample_run.proc)
+    return SimpleNamespace(out=_sample_run.out, movie=_sample_run.out / SAMPLE.name, proc=done)
 
 
 def _corrupted(data: bytes):

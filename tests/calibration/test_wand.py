@@ -85,6 +85,7 @@ def test_wand_bad_shapes():
         calibrate_wand(np.zeros((5, 2, 2, 2)), 19.5, image_sizes=[(512, 512)])
 
 
+@pytest.mark.slow
 def test_wand_with_unpaired_points_and_principal_point(rig):
     rng = np.random.default_rng(11)
     rec = simulate_wand(rig, rng, n_frames=120, n_outliers=0)

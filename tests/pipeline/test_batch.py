@@ -83,6 +83,7 @@ def _same_kinematics(a, b):
                                       pd.read_csv(b / name / "kinematics.csv"))
 
 
+@pytest.mark.slow
 def test_workers_give_the_serial_results(experiment, serial, tmp_path):
     parallel = tmp_path / "parallel"
     outcomes = process_all([experiment / "day1"], parallel, workers=2, config=FAST)
