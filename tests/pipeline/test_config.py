@@ -30,11 +30,15 @@ def test_settings_in_their_table_or_at_top_level(tmp_path):
     ("[reconstruction]\nvoxel_mm = \"big\"\n", "voxel_mm must be a number"),
 ])
 def test_bad_settings(tmp_path, text, message):
-    p = tmp_path / "settings.toml"
-    p.write_text(text)
+    _one_line_error(read_config, tmp_path / "settings.toml", text, message)
+
+
+def _one_line_error(read, path, text: str, message: str) -> None:
+    """``read(path)`` of a file holding ``text`` fails with one line naming the file."""
+    path.write_text(text)
     with pytest.raises(InputError, match=message) as err:
-        read_config(p)
-    assert str(err.value).startswith(str(p)) and "\n" not in str(err.value)
+        read(path)
+    assert str(err.value).startswith(str(path)) and "\n" not in str(err.value)
 
 
 def test_movie_toml(tmp_path):
@@ -60,8 +64,4 @@ def test_movie_toml(tmp_path):
     ("cameras = \"xy\"\n", "cameras must be a list of names"),
 ])
 def test_bad_movie_toml(tmp_path, text, message):
-    p = tmp_path / "movie.toml"
-    p.write_text(text)
-    with pytest.raises(InputError, match=message) as err:
-        read_movie_toml(p)
-    assert str(err.value).startswith(str(p)) and "\n" not in str(err.value)
+    _one_line_error(read_movie_toml, tmp_path / "movie.toml", text, message)
