@@ -455,9 +455,9 @@ class Pinhole:
 RANK_TOL = 1e-9
 
 
-def check_rig(dlts, names) -> None:
-    """Reject DLT cameras that cannot image a fly: degenerate ones, and cameras that have the
-    volume the rig looks at behind them.
+def check_rig(dlts, names) -> list[str]:
+    """Check DLT cameras: reject degenerate ones, and report cameras that have the volume the
+    rig looks at behind them.
 
     Parameters
     ----------
@@ -465,28 +465,38 @@ def check_rig(dlts, names) -> None:
     names : sequence of str
         For messages.
 
+    Returns
+    -------
+    list of str
+        Warnings, one line each: with two or more perspective cameras, a camera that sees the
+        volume (the point nearest to every camera's optical axis) behind it while the others
+        see it in front. That is a wrong or mislabelled DLT, or a view through a mirror (a
+        mirrored camera's DLT is an improper one); the projections, which are all that the
+        reconstruction uses, are the same either way, so it is not an error.
+
     Raises
     ------
     CalibrationError
-        A camera whose coefficients are all zero or whose projection matrix is rank-deficient;
-        or, with two or more perspective cameras, a camera that sees the volume (the point
-        nearest to every camera's optical axis) behind it while the others see it in front.
-        The message names the camera.
+        A camera whose coefficients are all zero or whose projection matrix is rank-deficient
+        (it maps space onto a line or a point). The message names the camera.
 
     Notes
     -----
     The depth of a point ``X`` in camera ``P = [M | p4]`` has the sign of
     ``det(M) · (m3 · X + p34)`` (Hartley & Zisserman, "Multiple View Geometry", 6.2.3). A
     left-handed calibration frame flips that sign for every camera alike, so only a camera whose
-    sign differs from the others' is rejected (with two cameras in disagreement, the one that
-    sees the volume behind it in a right-handed frame).
+    sign differs from the others' is reported (with two cameras in disagreement, the one that
+    sees the volume behind it in a right-handed frame). The rank test is made on the matrix
+    with its columns scaled to unit norm, so that it does not depend on the length unit.
     """
     mats = []
     for name, dlt in zip(names, dlts, strict=True):
-        p = dlt_to_matrix(np.asarray(dlt, dtype=float))
-        if not np.any(np.asarray(dlt, dtype=float)):
+        d = np.asarray(dlt, dtype=float)
+        if not np.any(d):
             raise CalibrationError(f"camera {name!r}: the DLT coefficients are all zero")
-        sv = np.linalg.svd(p, compute_uv=False)
+        p = dlt_to_matrix(d)
+        norms = np.linalg.norm(p, axis=0)
+        sv = np.linalg.svd(p / np.where(norms > 0, norms, 1.0), compute_uv=False)
         if not sv[0] > 0 or sv[2] / sv[0] < RANK_TOL:
             raise CalibrationError(f"camera {name!r}: degenerate DLT (its projection matrix "
                                    "has rank < 3: it maps space onto a line or a point)")
@@ -494,31 +504,25 @@ def check_rig(dlts, names) -> None:
     persp = [(n, p) for n, p in zip(names, mats, strict=True)
              if abs(np.linalg.det(p[:, :3])) > RANK_TOL * np.linalg.norm(p[:, :3]) ** 3]
     if len(persp) < 2:
-        return
+        return []
     # the volume: least-squares point nearest to every optical axis (centre C, direction m3)
     a, b = np.zeros((3, 3)), np.zeros(3)
-    centres = []
     for _, p in persp:
         c = -np.linalg.solve(p[:, :3], p[:, 3])
-        d = p[2, :3] / np.linalg.norm(p[2, :3])
-        q = np.eye(3) - np.outer(d, d)
+        axis = p[2, :3] / np.linalg.norm(p[2, :3])
+        q = np.eye(3) - np.outer(axis, axis)
         a += q
         b += q @ c
-        centres.append(c)
     if np.linalg.cond(a) > 1e12:  # parallel optical axes: no common volume to test
-        return
+        return []
     x0 = np.linalg.solve(a, b)
-    sign = np.array([np.sign(np.linalg.det(p[:, :3])) * (p[2, :3] @ x0 + p[2, 3])
-                     for _, p in persp])
-    front = sign > 0
-    behind = [n for (n, _), f in zip(persp, front, strict=True)
-              if not f] if front.sum() >= len(front) / 2 else \
-        [n for (n, _), f in zip(persp, front, strict=True) if f]
-    if behind and len(behind) < len(persp):
-        raise CalibrationError(
-            f"camera {behind[0]!r}: the volume the other cameras look at "
-            f"({', '.join(f'{v:.4g}' for v in x0)}) lies behind it (a wrong or mislabelled "
-            "DLT?)")
+    front = np.array([np.sign(np.linalg.det(p[:, :3])) * (p[2, :3] @ x0 + p[2, 3]) > 0
+                      for _, p in persp])
+    minority = ~front if front.sum() >= len(front) / 2 else front
+    where = ", ".join(f"{v:.4g}" for v in x0)
+    return [f"camera {n!r}: the volume the other cameras look at ({where}) lies behind it "
+            "(a wrong or mislabelled DLT, or a view through a mirror?)"
+            for (n, _), m in zip(persp, minority, strict=True) if m and not minority.all()]
 
 
 def decompose(dlt: np.ndarray) -> Pinhole:

@@ -6,6 +6,7 @@ OpenCV pixels (:data:`calibration.conventions.OPENCV`). Every error names the fi
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 import re
@@ -36,6 +37,8 @@ __all__ = [
     "write_calibration",
     "write_hedrick_csv",
 ]
+
+log = logging.getLogger(__name__)
 
 #: The default pixel convention of Hedrick-family coefficient files (DLTdv7, easyWand, Argus).
 HEDRICK = PixelConvention("bottom-left", 1)
@@ -237,10 +240,16 @@ def read_calibration(path: str | os.PathLike) -> Calibration:
             raise CalibrationError(f"{where}: {_unprefixed(exc, name)}") from None
     try:
         calib = Calibration(tuple(cameras), up=doc.get("up", [0.0, 0.0, 1.0]), units=units)
-        check_rig([c.dlt for c in calib.cameras], calib.names)
+        _checked(path, calib)
     except CalibrationError as exc:
         raise CalibrationError(f"{path}: {exc}") from None
     return calib
+
+
+def _checked(path: Path, calib: Calibration) -> None:
+    """:func:`calibration.check_rig` on a calibration read from ``path``; warnings logged."""
+    for warning in check_rig([c.dlt for c in calib.cameras], calib.names):
+        log.warning("%s: %s", path, warning)
 
 
 def _unprefixed(exc: Exception, name: str) -> str:
@@ -325,7 +334,7 @@ def read_hedrick_csv(
                 from None
     try:
         calib = Calibration(tuple(cams))
-        check_rig([c.dlt for c in calib.cameras], calib.names)
+        _checked(path, calib)
     except CalibrationError as exc:
         raise CalibrationError(f"{path}: {exc}") from None
     return calib

@@ -114,10 +114,10 @@ class ReconstructionConfig:
             v = getattr(self, f.name)
             if isinstance(v, bool) or not isinstance(v, int | float):
                 raise ValueError(f"{f.name} must be a number, got {v!r}")
-            if f.type == "int" and v != int(v):
-                raise ValueError(f"{f.name} must be an integer, got {v!r}")
             if not math.isfinite(v):
                 raise ValueError(f"{f.name} must be a finite number, got {v!r}")
+            if f.type == "int" and v != int(v):
+                raise ValueError(f"{f.name} must be an integer, got {v!r}")
             zero_ok = f.name in _ZERO_ALLOWED
             if v < 0 or (v == 0 and not zero_ok):
                 raise ValueError(f"{f.name} must be {'≥ 0' if zero_ok else 'positive'}, "

@@ -25,8 +25,9 @@ log = logging.getLogger(__name__)
 
 #: How long ``--scheduler`` waits for the Dask scheduler to answer.
 CONNECT_TIMEOUT = "20s"
-#: Where the traceback of a movie's unexpected error is written: ``OUT/logs/NAME.traceback.txt``.
-LOG_DIR = "logs"
+#: Where the traceback of a movie's unexpected error is written: ``OUT/.logs/NAME.traceback.txt``
+#: (hidden, so that no movie's outputs can collide with it).
+LOG_DIR = ".logs"
 
 
 def find_movies(paths) -> list[Path]:
@@ -52,7 +53,9 @@ def find_movies(paths) -> list[Path]:
             if r != p and is_movie_dir(r):
                 found.append(r)
                 dirs[:] = []  # a movie's sub-folders are its cameras
-    unique = sorted({f.resolve(): f for f in found}.values())
+    # a movie named by '.' or '..' is named by its folder ('.' has no name of its own)
+    unique = sorted({f.resolve(): f.resolve() if f.name in ("", ".", "..") else f
+                     for f in found}.values())
     if not unique:
         raise InputError(f"{', '.join(map(str, paths))}: no movie directories found")
     names = [u.name for u in unique]
@@ -82,11 +85,15 @@ def _limit_threads() -> None:
         os.environ[var] = "1"
 
 
+def _first_line(exc: BaseException) -> str:
+    return (str(exc).splitlines() or [""])[0]
+
+
 def _unexpected(exc: BaseException, trace: Path) -> str:
     """One line for an unexpected error; its traceback goes to ``trace`` (if writable)."""
     import traceback
 
-    first = (str(exc).splitlines() or [""])[0]
+    first = _first_line(exc)
     msg = f"unexpected error ({type(exc).__name__}: {first})" if first else \
         f"unexpected error ({type(exc).__name__})"
     try:
@@ -123,7 +130,6 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
             with open_movie(movie, calibration, cameras) as m:
                 key = input_key(m, cfg)
             if outputs_current(out_root / movie.name, key):
-                trace.unlink(missing_ok=True)
                 msg = "outputs are complete and current"
                 if not (out_root / movie.name / "report.png").is_file():
                     msg += _redraw_report(out_root / movie.name)
@@ -132,13 +138,16 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
                             cameras=cameras, progress=progress, export_hull=export_hull)
     except (InputError, OSError) as exc:
         log.error("%s", exc)
-        return MovieOutcome(movie, "failed", str(exc).splitlines()[0],
+        return MovieOutcome(movie, "failed", _first_line(exc) or type(exc).__name__,
                             time.perf_counter() - t0)
     except Exception as exc:  # a bug or an input we did not foresee: this movie fails alone
         msg = _unexpected(exc, trace)
         log.error("%s: %s", movie, msg)
         return MovieOutcome(movie, "failed", msg, time.perf_counter() - t0)
-    trace.unlink(missing_ok=True)
+    try:
+        trace.unlink(missing_ok=True)
+    except OSError:
+        pass
     missing = max(res.missing.get("left", 0), res.missing.get("right", 0))
     msg = (f"{res.n_frames} frames, {res.frames_per_second:.0f} frame sets/s; filled "
            f"{sum(res.filled.values())}, wing missing {missing}")
@@ -206,7 +215,9 @@ def _check_output(out_root: Path) -> None:
 
 
 def _result(future, movie: Path, out_root: Path) -> MovieOutcome:
-    """A worker's outcome; a worker that died (killed, out of memory) fails its movie only."""
+    """A worker's outcome, or a failed one when the worker could not give it. (A worker that
+    dies, killed or out of memory, breaks a process pool: every movie of the pool that had not
+    finished then fails, with ``BrokenProcessPool``; the batch still ends with its summary.)"""
     try:
         return future.result()
     except Exception as exc:

@@ -406,7 +406,7 @@ def report(path):
     from .report import movie_output_dirs, write_experiment_report, write_movie_report
 
     path = Path(path)
-    if path.name.startswith("."):
+    if path.name.startswith(".") and path.name.endswith((".partial", ".old")):
         raise InputError(f"{path}: a movie's outputs still being written (or left by a killed "
                          "run), not a complete set")
     if (path / "kinematics.csv").exists():

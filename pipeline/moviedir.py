@@ -76,12 +76,13 @@ def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
         if key not in doc:
             return default
         v = doc[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or (kind is int and
-                                                                     v != int(v)):
+        if isinstance(v, bool) or not isinstance(v, int | float):
             raise InputError(f"{path}: {key} must be a{'n integer' if kind is int else ' number'}"
                              f", got {v!r}")
         if not math.isfinite(v):
             raise InputError(f"{path}: {key} must be a finite number, got {v!r}")
+        if kind is int and v != int(v):
+            raise InputError(f"{path}: {key} must be an integer, got {v!r}")
         if v < 0 or (v == 0 and not zero_ok):
             raise InputError(f"{path}: {key} must be {'≥ 0' if zero_ok else 'positive'}, "
                              f"got {v!r}")
@@ -100,19 +101,24 @@ def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
     )
 
 
+def _camera_entries(folder: Path, min_images: int = 1) -> list[Path]:
+    """The entries of a folder that can hold a camera's frames: movie files, and folders of
+    at least ``min_images`` images (hidden entries left out), sorted."""
+    def images(p: Path) -> int:
+        return sum(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir())
+
+    return sorted(p for p in folder.iterdir() if not p.name.startswith(".") and (
+        (p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES) or
+        (p.is_dir() and images(p) >= min_images)))
+
+
+def _camera_name(entry: Path) -> str:
+    return entry.stem if entry.is_file() else entry.name
+
+
 def _candidates(folder: Path, name: str) -> list[Path]:
-    out = []
-    for p in folder.iterdir():
-        if p.name.startswith("."):
-            continue
-        stem = p.stem if p.is_file() else p.name
-        if stem != name and not stem.startswith(f"{name}_"):
-            continue
-        if p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES:
-            out.append(p)
-        elif p.is_dir() and any(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir()):
-            out.append(p)
-    return sorted(out)
+    return [p for p in _camera_entries(folder)
+            if _camera_name(p) == name or _camera_name(p).startswith(f"{name}_")]
 
 
 def find_camera_files(folder: str | os.PathLike, names) -> dict[str, Path]:
@@ -147,13 +153,10 @@ def is_movie_dir(path: str | os.PathLike) -> bool:
         return False
     if (path / "movie.toml").is_file():
         return True
-    entries = [p for p in path.iterdir() if not p.name.startswith(".")]
-    if any(p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES for p in entries):
+    entries = _camera_entries(path)
+    if any(p.is_file() for p in entries):
         return True
-    # cameras as folders of numbered images: at least two such folders
-    image_dirs = [p for p in entries if p.is_dir() and
-                  any(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir())]
-    return len(image_dirs) >= 2
+    return len(entries) >= 2  # cameras as folders of numbered images: two or more
 
 
 def _find_calibration(movie: Path, info: MovieInfo, explicit) -> tuple[Calibration, Path]:
@@ -249,13 +252,8 @@ class Movie:
 
 #: Cameras a movie needs unless the user names the cameras to use.
 MIN_CAMERAS = 3
-
-
-def _camera_entries(folder: Path) -> list[Path]:
-    """The entries of a movie directory that hold a camera's frames."""
-    return sorted(p for p in folder.iterdir() if not p.name.startswith(".") and (
-        (p.is_file() and p.suffix.lower() in MOVIE_SUFFIXES) or
-        (p.is_dir() and any(q.suffix.lower() in IMAGE_SUFFIXES for q in p.iterdir()))))
+#: A folder of this many images or more in a movie directory is a camera's frames.
+MIN_STRAY_IMAGES = 3
 
 
 def _select_cameras(path: Path, calib: Calibration, calib_path: Path,
@@ -273,10 +271,10 @@ def _select_cameras(path: Path, calib: Calibration, calib_path: Path,
                              f"{', '.join(names)}")
         return Calibration(tuple(c for c in calib.cameras if c.name in names), up=calib.up,
                            units=calib.units)
-    stray = [p.name for p in _camera_entries(path)
-             if not any((p.stem if p.is_file() else p.name) == n or
-                        (p.stem if p.is_file() else p.name).startswith(f"{n}_")
-                        for n in calib.names)]
+    # a movie file, or a folder of frames (a few images, such as a plot, do not count)
+    ours = {p for n in calib.names for p in _candidates(path, n)}
+    stray = [p.name for p in _camera_entries(path, min_images=MIN_STRAY_IMAGES)
+             if p not in ours]
     if stray:
         raise InputError(f"{path}: {', '.join(stray)} matches no camera of {calib_path} "
                          f"(cameras: {', '.join(calib.names)}); calibrate it, or choose the "
@@ -347,5 +345,5 @@ def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = 
             r.close()
         raise InputError(f"{path / 'movie.toml'}: onset_frame {info.onset_frame} is beyond the "
                          f"last frame ({n - 1})")
-    return Movie(path=path, name=path.name, info=info, calibration=calib,
+    return Movie(path=path, name=path.resolve().name, info=info, calibration=calib,
                  calibration_path=calib_path, readers=readers, fps=float(fps), n_frames=n)

@@ -355,6 +355,7 @@ class CineReader(CameraReader):
             locs = np.array([-1])
         if len(locs) != self.n_frames or locs.min() < 0 or locs.max() >= size or \
                 int(w) * int(h) <= 0 or int(w) * int(h) > size:
+            self.close()
             raise InputError(f"{self.path}: damaged .cine (its header claims {self.n_frames} "
                              f"images of {w}×{h} px, more than its {size} bytes hold)")
         self.shape = (int(h), int(w))

@@ -140,6 +140,8 @@ def input_key(movie: Movie, config: ReconstructionConfig) -> str:
 
 def _staging(out: Path) -> tuple[Path, Path]:
     """The hidden siblings of ``OUT/MOVIE``: the new set being written, the old set kept."""
+    if out.name in ("", ".", ".."):  # never the output root itself
+        raise ValueError(f"{out}: not a movie's output folder")
     return out.with_name(f".{out.name}.partial"), out.with_name(f".{out.name}.old")
 
 
@@ -256,31 +258,31 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
         try:
             kin, status, rec, secs = reconstruct_movie(movie, cfg, progress=progress,
                                                        hull_dir=hull_dir)
+            table = _table(kin, movie, status)
+            n = movie.n_frames
+            missing = {k: int(np.sum(kin.quality[k] == "missing")) for k in kin.quality}
+            info = {
+                "movie": str(movie.path),
+                "input_key": input_key(movie, cfg),
+                "calibration": str(movie.calibration_path),
+                "cameras": list(rec.names),
+                "frames": n,
+                "fps": movie.fps,
+                "onset_frame": movie.info.onset_frame,
+                "status_counts": {s: int(np.sum(status == s)) for s in sorted(set(status))},
+                "filled_frames": kin.filled,
+                "missing_frames": missing,
+                "hinges_body_mm": {k: np.round(v, 4).tolist() for k, v in kin.hinges.items()},
+                "wing_span_mm": {k: round(v, 4) for k, v in kin.span_mm.items()},
+                "segmentation": {nm: s.to_dict() for nm, s in zip(rec.names, rec.segmenters,
+                                                                  strict=True)},
+                "settings": cfg.to_dict(),
+                "seconds": {k: round(v, 3) for k, v in secs.items()},
+                "frame_sets_per_second": round(n / max(secs["frames"], 1e-9), 2),
+            }
         except BaseException:
             shutil.rmtree(stage, ignore_errors=True)
             raise
-        table = _table(kin, movie, status)
-        n = movie.n_frames
-        missing = {k: int(np.sum(kin.quality[k] == "missing")) for k in kin.quality}
-        info = {
-            "movie": str(movie.path),
-            "input_key": input_key(movie, cfg),
-            "calibration": str(movie.calibration_path),
-            "cameras": list(rec.names),
-            "frames": n,
-            "fps": movie.fps,
-            "onset_frame": movie.info.onset_frame,
-            "status_counts": {s: int(np.sum(status == s)) for s in sorted(set(status))},
-            "filled_frames": kin.filled,
-            "missing_frames": missing,
-            "hinges_body_mm": {k: np.round(v, 4).tolist() for k, v in kin.hinges.items()},
-            "wing_span_mm": {k: round(v, 4) for k, v in kin.span_mm.items()},
-            "segmentation": {nm: s.to_dict() for nm, s in zip(rec.names, rec.segmenters,
-                                                              strict=True)},
-            "settings": cfg.to_dict(),
-            "seconds": {k: round(v, 3) for k, v in secs.items()},
-            "frame_sets_per_second": round(n / max(secs["frames"], 1e-9), 2),
-        }
     try:
         atomic_write_text(stage / "kinematics.csv",
                           table.to_csv(index=False, float_format="%.6g"))

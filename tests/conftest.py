@@ -198,8 +198,8 @@ def _fuzz_run(strategy, body, examples: int) -> None:
 
     from hypothesis import HealthCheck, given, seed, settings
 
-    def hang(signum, frame):
-        raise TimeoutError(f"no answer within {FUZZ_HANG_S} s: a hang")
+    def hang(signum, frame):  # not an Exception: no reader's error handling can swallow it
+        raise FuzzHang(f"no answer within {FUZZ_HANG_S} s: a hang")
 
     @seed(20151215)
     @settings(max_examples=examples, deadline=None, database=None,
@@ -219,6 +219,10 @@ def _fuzz_run(strategy, body, examples: int) -> None:
 
 #: A damaged input that keeps a reader busy this long counts as a hang (a failure).
 FUZZ_HANG_S = 20
+
+
+class FuzzHang(BaseException):
+    """A reader that did not answer in time (raised by the alarm of a fuzz example)."""
 
 
 @pytest.fixture(params=FUZZ_EXAMPLES)

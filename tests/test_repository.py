@@ -1,8 +1,10 @@
 """The repository as a whole: it documents itself (no file points outside it) and lints clean."""
 
+import os
 import re
 import shutil
 import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -56,8 +58,10 @@ def test_the_docs_the_readme_links_exist():
 
 
 def test_lint():
-    ruff = shutil.which("ruff")
+    beside = Path(sys.executable).parent / "ruff"  # the environment's own, even if not on PATH
+    ruff = str(beside) if beside.is_file() else shutil.which("ruff")
     if ruff is None:
+        assert not os.environ.get("CI"), "ruff is missing in CI (pip install '.[test]')"
         pytest.skip("ruff is not installed (pip install '.[test]')")
     r = subprocess.run([ruff, "check", "--no-cache", str(ROOT)], cwd=ROOT,
                        capture_output=True, text=True)

@@ -3,6 +3,8 @@
 
 from __future__ import annotations
 
+import numbers
+
 import numpy as np
 import pandas as pd
 
@@ -157,7 +159,7 @@ def checked_table(table: pd.DataFrame, fps: float, onset_frame: int,
         a frame number that is not a whole number, duplicate frames, or an onset outside the
         table's frames. The message names the table and what is wrong.
     """
-    if isinstance(fps, bool) or not isinstance(fps, int | float) or not np.isfinite(fps) \
+    if isinstance(fps, bool) or not isinstance(fps, numbers.Real) or not np.isfinite(fps) \
             or fps <= 0:
         raise InputError(f"{name}: fps must be a finite positive number, got {fps!r}")
     if isinstance(onset_frame, bool) or not float(onset_frame).is_integer():
@@ -197,6 +199,9 @@ def checked_table(table: pd.DataFrame, fps: float, onset_frame: int,
         raise InputError(f"{name}: the onset frame {int(onset_frame)} is outside the table's "
                          f"frames {first}..{last}")
     n_missing = (last - first + 1) - len(out)
+    if n_missing > 10 * len(out):  # a typo in a frame number, not frames a tracker lost
+        raise InputError(f"{name}: frames {first}..{last} for {len(out)} rows: most frame "
+                         "numbers are missing (a wrong frame number?)")
     if n_missing:
         out = out.set_index("frame").reindex(range(first, last + 1)).rename_axis(
             "frame").reset_index()

@@ -1,3 +1,5 @@
+import re
+
 import numpy as np
 import pytest
 
@@ -162,14 +164,14 @@ def _with(rig, k, dlt):
 
 
 def test_check_rig_accepts_real_rigs_and_mirrored_frames(rig):
-    check_rig([c.dlt for c in rig.cameras], rig.names)
+    assert check_rig([c.dlt for c in rig.cameras], rig.names) == []
     # a left-handed calibration frame (x negated) flips every camera's depth alike: accepted
     flip = np.diag([-1.0, 1.0, 1.0, 1.0])
     mirrored = [dlt_from_matrix(dlt_to_matrix(c.dlt) @ flip) for c in rig.cameras]
-    check_rig(mirrored, rig.names)
+    assert check_rig(mirrored, rig.names) == []
 
 
-def test_check_rig_rejects_degenerate_and_backward_cameras(rig, tmp_path):
+def test_check_rig_rejects_degenerate_and_reports_backward_cameras(rig, tmp_path, caplog):
     names = rig.names
     dlts = [c.dlt for c in rig.cameras]
     with pytest.raises(CalibrationError, match="camera 'xz': the DLT coefficients are all zero"):
@@ -180,14 +182,20 @@ def test_check_rig_rejects_degenerate_and_backward_cameras(rig, tmp_path):
     flat = flat / flat[2, 3]
     with pytest.raises(CalibrationError, match="camera 'xz': degenerate DLT"):
         check_rig([dlts[0], dlt_from_matrix(flat), dlts[2]], names)
-    # camera yz turned round on the spot: it looks away from the fly
+    # camera yz turned round on the spot (it looks away from the fly), or a view through a
+    # mirror: the same projections, so a warning naming the camera, not an error
     p = decompose(dlts[2])
     turn = np.diag([-1.0, 1.0, -1.0])  # half turn about the camera's own y axis
     back = dlt_from_pinhole(p.K, turn @ p.R, p.C)
-    with pytest.raises(CalibrationError, match=r"camera 'yz': the volume .* lies behind it"):
-        check_rig([dlts[0], dlts[1], back], names)
-    # ... and a calibration file holding it is rejected when read, naming the camera once
+    (warning,) = check_rig([dlts[0], dlts[1], back], names)
+    assert re.match(r"camera 'yz': the volume .* lies behind it", warning)
+    mirror = dlt_from_matrix(dlt_to_matrix(dlts[2]) @ np.diag([-1.0, 1.0, 1.0, 1.0]))
+    assert len(check_rig([dlts[0], dlts[1], mirror], names)) == 1
+    # ... logged when a calibration file holding it is read
     write_calibration(tmp_path / "c.toml", _with(rig, 2, back))
-    with pytest.raises(CalibrationError, match=r"c.toml: camera 'yz': the volume") as err:
-        read_calibration(tmp_path / "c.toml")
-    assert str(err.value).count("'yz'") == 1
+    with caplog.at_level("WARNING", logger="calibration.io"):
+        assert read_calibration(tmp_path / "c.toml").names == names
+    assert "c.toml: camera 'yz': the volume" in caplog.text
+    # the rank test does not depend on the length unit (mm to µm)
+    scale = np.diag([1e-3, 1e-3, 1e-3, 1.0])
+    assert check_rig([dlt_from_matrix(dlt_to_matrix(d) @ scale) for d in dlts], names) == []

@@ -177,6 +177,8 @@ def test_rows_in_any_order_give_the_same_analysis(truth, rng):
     (lambda t: t.assign(x_mm=t.x_mm.where(t.index != 2, np.inf)), "x_mm is infinite in row 4"),
     (lambda t: t.iloc[100:], r"the onset frame 80 is outside the table's frames 100\.\.439"),
     (lambda t: t.iloc[:0], "no rows"),
+    (lambda t: t.assign(frame=t.frame.where(t.index != 439, 10**7)),
+     r"frames 0\.\.10000000 for 440 rows: most frame numbers are missing"),
 ])
 def test_bad_numbers_are_named(truth, change, message):
     with pytest.raises(InputError, match=message) as err:

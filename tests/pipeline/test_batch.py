@@ -36,11 +36,18 @@ def experiment(tmp_path_factory):
     return root
 
 
-def test_find_movies(experiment, tmp_path):
+def test_find_movies(experiment, tmp_path, monkeypatch):
     names = [m.name for m in find_movies([experiment])]
     assert names == ["fly1", "fly2", "fly3"]
     with pytest.raises(InputError, match="no movie directories"):
         find_movies([tmp_path])
+    # `hullrec process .` inside a movie: the movie has its folder's name, never OUT itself
+    monkeypatch.chdir(experiment / "day1" / "fly1")
+    assert [m.name for m in find_movies([Path(".")])] == ["fly1"]
+    from pipeline.process import recover_outputs
+
+    with pytest.raises(ValueError, match="not a movie's output folder"):
+        recover_outputs(Path("."))
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +154,7 @@ def test_an_unexpected_error_fails_its_movie_only(experiment, tmp_path, monkeypa
     assert got["fly1"].status == "failed"
     assert got["fly1"].message.startswith("unexpected error (ZeroDivisionError: float "
                                           "division by zero); traceback in ")
-    trace = out / "logs" / "fly1.traceback.txt"
+    trace = out / ".logs" / "fly1.traceback.txt"
     assert "Traceback" in trace.read_text() and str(trace) in got["fly1"].message
     assert list(pd.read_csv(out / "batch_summary.csv").status) == ["failed", "done"]
     # once the movie succeeds, its stale traceback goes
@@ -251,6 +258,7 @@ def test_a_batch_killed_at_any_moment_resumes_to_the_same_results(experiment, se
     # that start from what the previous kill left and runs that redo finished movies
     shutil.copytree(serial / "fly1", out / "fly1")
     shutil.copytree(serial / "fly2", out / "fly2")
+    killed = 0
     for k, moment in enumerate(rng.uniform(earliest, latest, kills)):
         p = subprocess.Popen(cmd + ([] if k % 2 else ["--overwrite"]), start_new_session=True,
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -259,11 +267,13 @@ def test_a_batch_killed_at_any_moment_resumes_to_the_same_results(experiment, se
         except subprocess.TimeoutExpired:
             os.killpg(p.pid, signal.SIGKILL)
             p.wait()
-        for name in ("fly1", "fly2"):  # nothing, the old complete set or the new one
+            killed += 1
+        for name in ("fly1", "fly2"):  # the old complete set or the new one, never nothing
             if (out / name).exists():
                 same_as_uninterrupted(out / name, name)
-            elif (out / f".{name}.old").exists():
+            else:
                 same_as_uninterrupted(out / f".{name}.old", name)
+    assert killed >= max(1, kills // 2)  # the kills did land while the batch was running
     done = subprocess.run(cmd, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-2000:]
     for name in ("fly1", "fly2"):

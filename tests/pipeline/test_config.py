@@ -27,6 +27,7 @@ def test_settings_in_their_table_or_at_top_level(tmp_path):
     ("[reconstruction]\nvoxel_mm = 0\n", "voxel_mm must be positive, got 0"),
     ("[reconstruction]\nmax_gap_frames = -1\n", "max_gap_frames must be ≥ 0, got -1"),
     ("[reconstruction]\nlevels = 2.5\n", "levels must be an integer"),
+    ("[reconstruction]\nhinge_frames = inf\n", "hinge_frames must be"),
     ("[reconstruction]\nvoxel_mm = \"big\"\n", "voxel_mm must be a number"),
 ])
 def test_bad_settings(tmp_path, text, message):
@@ -58,6 +59,8 @@ def test_movie_toml(tmp_path):
     ("fps = 0\n", "fps must be positive, got 0"),
     ("fps = -5\n", "fps must be positive, got -5"),
     ("onset_frame = -1\n", "onset_frame must be ≥ 0, got -1"),
+    ("onset_frame = inf\n", "onset_frame must be a finite number, got inf"),
+    ("onset_frame = nan\n", "onset_frame must be a finite number, got nan"),
     ("onset_frame = 2.5\n", "onset_frame must be an integer, got 2.5"),
     ("pulse_ms = -inf\n", "pulse_ms must be a finite number"),
     ("fps = true\n", "fps must be a number"),

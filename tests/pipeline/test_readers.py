@@ -172,6 +172,10 @@ def test_every_camera_file_needs_its_camera(tmp_path, rng):
     from calibration import Calibration, read_calibration
 
     d = _movie(tmp_path, rng)
+    (d / "plots").mkdir()  # a folder with a figure or two is not a camera
+    cv2.imwrite(str(d / "plots" / "fig1.png"), _frames(rng, n=1)[0])
+    with open_movie(d) as m:
+        assert list(m.readers) == ["xy", "xz", "yz"]
     calib = read_calibration(d / "calibration.toml")
     two = Calibration(calib.cameras[:2], up=calib.up)
     write_calibration(d / "calibration.toml", two)  # yz left out of the calibration

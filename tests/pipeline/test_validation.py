@@ -26,6 +26,7 @@ def _check(r):
 
 def test_closed_loop_on_the_sample_movie(sample_outputs):
     # the sample as `hullrec process` reconstructed it: its outputs are current, so reused
+    assert sample_outputs.proc.returncode == 0, sample_outputs.proc.stderr[-2000:]
     stamp = (sample_outputs.movie / "kinematics.csv").stat().st_mtime_ns
     r = closed_loop(SAMPLE, sample_outputs.out)
     assert (sample_outputs.movie / "kinematics.csv").stat().st_mtime_ns == stamp
