@@ -96,11 +96,6 @@ def finish(proc: subprocess.Popen, timeout: float = 600) -> subprocess.Completed
     return subprocess.CompletedProcess(proc.args, proc.returncode, out, err)
 
 
-def run_hullrec(args: list[str], cwd: Path) -> subprocess.CompletedProcess:
-    """``hullrec ARGS`` (the console script's entry point) with the extras hidden."""
-    return finish(start_hullrec(args, cwd))
-
-
 def invoke_many(commands: list[list[str]], cwd: Path) -> dict:
     """Several ``hullrec`` invocations in one subprocess with the extras hidden.
 
@@ -119,10 +114,10 @@ SAMPLE = Path(__file__).resolve().parents[1] / "sample_data" / "pitch-up"
 
 @pytest.fixture(scope="session")
 def without_extras():
-    """The command line with pims, Dask and the test tools hidden: ``.run(args, cwd)`` (the
-    console script's entry point, a ``CompletedProcess``) and ``.invoke_many(commands, cwd)``
-    (many invocations in one subprocess); ``.modules``, the hidden modules."""
-    return SimpleNamespace(run=run_hullrec, invoke_many=invoke_many, modules=OPTIONAL_MODULES)
+    """The command line with pims, Dask and the test tools hidden: ``.invoke_many(commands,
+    cwd)`` (many invocations in one subprocess; the sample's ``hullrec process`` runs through
+    the console script's entry point in ``_sample_run``); ``.modules``, the hidden modules."""
+    return SimpleNamespace(invoke_many=invoke_many, modules=OPTIONAL_MODULES)
 
 
 @pytest.fixture(scope="session", autouse=True)
