@@ -17,7 +17,13 @@ from hullrec.config import ReconstructionConfig
 
 from .errors import InputError
 from .moviedir import is_movie_dir, open_movie
-from .process import input_key, outputs_current, process_movie, recover_outputs
+from .process import (
+    draw_report,
+    input_key,
+    outputs_current,
+    process_movie,
+    recover_outputs,
+)
 
 __all__ = ["MovieOutcome", "find_movies", "process_all", "process_one"]
 
@@ -104,18 +110,6 @@ def _unexpected(exc: BaseException, trace: Path) -> str:
     return f"{msg}; traceback in {trace}"
 
 
-def _redraw_report(out: Path) -> str:
-    """Draw a missing ``report.png`` of current outputs; what to add to the message."""
-    from .report import write_movie_report
-
-    try:
-        write_movie_report(out)
-    except Exception as exc:  # the figure must never cost the movie its results
-        log.error("%s: report.png not written (%s: %s)", out, type(exc).__name__, exc)
-        return f"; report.png not written ({type(exc).__name__})"
-    return "; report.png redrawn"
-
-
 def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | None = None,
                 calibration=None, cameras=None, overwrite: bool = False,
                 progress: bool = False, export_hull: bool = False) -> MovieOutcome:
@@ -132,7 +126,9 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
             if outputs_current(out_root / movie.name, key):
                 msg = "outputs are complete and current"
                 if not (out_root / movie.name / "report.png").is_file():
-                    msg += _redraw_report(out_root / movie.name)
+                    failed = draw_report(out_root / movie.name)
+                    msg += f"; report.png not written ({failed})" if failed else \
+                        "; report.png redrawn"
                 return MovieOutcome(movie, "skipped", msg, 0.0)
         res = process_movie(movie, out_root, config=cfg, calibration=calibration,
                             cameras=cameras, progress=progress, export_hull=export_hull)

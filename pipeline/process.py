@@ -38,7 +38,7 @@ from .errors import InputError
 from .moviedir import Movie, open_movie
 from .tables import WINGBEATS_COLUMNS, kinematics_table
 
-__all__ = ["ProcessResult", "input_key", "outputs_complete", "process_movie",
+__all__ = ["ProcessResult", "draw_report", "input_key", "outputs_complete", "process_movie",
            "reconstruct_movie", "recover_outputs"]
 
 #: The file written last into a movie's outputs: without it the folder is not complete.
@@ -154,27 +154,43 @@ def recover_outputs(out_dir: str | os.PathLike) -> None:
         os.replace(old, out)
 
 
-def outputs_complete(out_dir: str | os.PathLike) -> bool:
-    """Whether ``out_dir`` holds a complete set of ``hullrec process`` outputs (its marker,
-    ``reconstruction.json``, readable, and the tables it completes)."""
+def _complete_marker(out_dir: str | os.PathLike) -> dict | None:
+    """The parsed marker of a complete set of outputs in ``out_dir``, else None."""
     out = Path(out_dir)
     needed = ("kinematics.csv", "wingbeats.csv", "summary.json", MARKER)
     if not all((out / f).is_file() for f in needed):
-        return False
+        return None
     try:
-        return isinstance(json.loads((out / MARKER).read_text()), dict)
+        info = json.loads((out / MARKER).read_text())
     except (OSError, ValueError):
-        return False
+        return None
+    return info if isinstance(info, dict) else None
+
+
+def outputs_complete(out_dir: str | os.PathLike) -> bool:
+    """Whether ``out_dir`` holds a complete set of ``hullrec process`` outputs (its marker,
+    ``reconstruction.json``, readable, and the tables it completes)."""
+    return _complete_marker(out_dir) is not None
 
 
 def outputs_current(out_dir: Path, key: str) -> bool:
     """Whether ``out_dir`` holds complete outputs made from inputs with this key."""
-    if not outputs_complete(out_dir):
-        return False
+    info = _complete_marker(out_dir)
+    return info is not None and info.get("input_key") == key
+
+
+def draw_report(out: Path, title: str | None = None) -> str | None:
+    """``report.png`` of a movie's outputs in ``out``; a figure never costs the movie its
+    results: on failure the error is logged and its type returned (None on success)."""
+    from .report import write_movie_report
+
     try:
-        return json.loads((out_dir / MARKER).read_text()).get("input_key") == key
-    except (OSError, ValueError):
-        return False
+        write_movie_report(out, title=title)
+    except Exception as exc:
+        log.error("%s: report.png not written (%s: %s)",
+                  out.with_name(title) if title else out, type(exc).__name__, exc)
+        return type(exc).__name__
+    return None
 
 
 def _swap_in(stage: Path, out: Path) -> None:
@@ -211,7 +227,6 @@ def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: st
     import pandas as pd
 
     from .analysis.summary import analyze_table, write_analysis
-    from .report import write_movie_report
 
     kin_csv = str(out.with_name(name) / "kinematics.csv")  # its final place
     base = {"kinematics": kin_csv, "fps": fps, "onset_frame": onset, "pulse_ms": pulse_ms}
@@ -224,11 +239,7 @@ def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: st
                    "max_pitch_deflection_deg": None, "controller": None,
                    "controller_reason": f"not analysed: {exc}"}
     write_analysis(out, wb, {**base, **summary})
-    try:
-        write_movie_report(out, title=name)
-    except Exception as exc:  # a figure must never cost the movie its results
-        log.error("%s: report.png not written (%s: %s)", out.with_name(name),
-                  type(exc).__name__, exc)
+    draw_report(out, title=name)
 
 
 def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
