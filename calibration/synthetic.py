@@ -18,10 +18,11 @@ from .conventions import OPENCV, PixelConvention, convert_points
 from .dlt import dlt_from_pinhole, project
 from .model import Calibration, Camera
 
-__all__ = ["WandRecording", "lab_rig", "simulate_wand"]
+__all__ = ["LAB_VIEWS", "WandRecording", "lab_rig", "simulate_wand"]
 
-# Rows are the camera axes (right, down, forward) in lab coordinates (z up).
-_VIEWS = {
+#: The lab's orthogonal views: rows are the camera axes (right, down, forward) in lab
+#: coordinates (z up).
+LAB_VIEWS = {
     "xy": np.array([[1.0, 0, 0], [0, -1, 0], [0, 0, -1]]),  # from above, looking down
     "xz": np.array([[1.0, 0, 0], [0, 0, -1], [0, 1, 0]]),  # from -y, looking along +y
     "yz": np.array([[0.0, 1, 0], [0, 0, -1], [-1, 0, 0]]),  # from +x, looking along -x
@@ -74,7 +75,7 @@ def lab_rig(
     cams = []
     for name in names:
         tilt = Rotation.from_rotvec(np.deg2rad(tilt_deg) * rng.standard_normal(3)).as_matrix()
-        r = tilt @ _VIEWS[name]
+        r = tilt @ LAB_VIEWS[name]
         f = focal_px * (1 + focal_sd * rng.standard_normal())
         cx, cy = (w - 1) / 2 + principal_sd_px * rng.standard_normal(2)
         k = np.array([[f, 0, cx], [0, f, cy], [0, 0, 1.0]])

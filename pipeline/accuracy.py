@@ -58,7 +58,8 @@ def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
         |pitch| < 75°), ``body_rotation_deg`` (RMS angle of the rotation between measured
         and true body frames, all frames), ``stroke_deg``, ``deviation_deg``,
         ``wing_pitch_deg`` (both wings pooled), per-wing entries ``left_stroke_deg``...,
-        ``phi_front_deg`` (per wingbeat),
+        ``phi_front_deg`` (per wingbeat), ``reversed_fraction`` (share of the measured
+        frames whose body axis points more than 90° from the true one: head and tail swapped),
         ``wing_missing_fraction`` (frames with a wing angle NaN, the worse wing) and
         ``n_frames``.
     """
@@ -79,6 +80,10 @@ def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
                                        "body_roll_deg"]].to_numpy()).T)
     cos = (np.trace(np.swapaxes(r_m, -1, -2) @ r_t, axis1=-2, axis2=-1) - 1) / 2
     out["body_rotation_deg"] = _rms(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    # head and tail swapped: the measured long axis points backwards
+    along = np.einsum("ni,ni->n", r_m[:, :, 0], r_t[:, :, 0])
+    seen = np.isfinite(along)
+    out["reversed_fraction"] = float(np.mean(along[seen] < 0)) if seen.any() else float("nan")
     pooled: dict = {"stroke": [], "deviation": [], "pitch": []}
     missing = []
     for side in ("left", "right"):

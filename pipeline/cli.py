@@ -299,14 +299,34 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
 @click.option("--no-pin", is_flag=True, help="Leave out the magnetic pin.")
 @click.option("--format", "fmt", type=click.Choice(["avi", "png"]), default="avi",
               show_default=True, help="FFV1 video or PNG folder per camera.")
+@click.option("--vary", type=int, default=None, metavar="SEED",
+              help="Draw the fly (shape, wings, hinges, legs, pin or none), the rig (tilted "
+                   "cameras, principal points, focal lengths, image sizes and scales) and the "
+                   "footage (levels, transmissions, flicker, noise, blur, heading and roll) "
+                   "from the family's ranges with this seed; the image, noise and --legs "
+                   "options then come from the draw (--no-pin still removes the pin).")
+@click.option("--background", "background_dir", type=click.Path(file_okay=False),
+              default=None, metavar="DIR",
+              help="Real backgrounds, one image per camera (in name order), composited as "
+                   "background × transmission (e.g. sample_data/backgrounds).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing OUT_DIR.")
+@click.pass_context
 @user_errors
-def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pulse_ms,
+def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pulse_ms,
              pulse_accel, image_size, mm_per_px, pre_ms, read_noise, shot_noise, exposure_us,
-             legs, no_pin, fmt, overwrite):
+             legs, no_pin, fmt, vary, background_dir, overwrite):
     """Render a synthetic three-camera movie directory with exact ground truth."""
     from .sim.dynamics import Controller
-    from .sim.generate import GenerateOptions, generate_movie
+    from .sim.generate import GenerateOptions, generate_movie, read_backgrounds
+
+    if vary is not None:
+        drawn = ["image_size", "mm_per_px", "read_noise", "shot_noise", "exposure_us", "legs"]
+        given = [n for n in drawn
+                 if ctx.get_parameter_source(n) != click.core.ParameterSource.DEFAULT]
+        if given:
+            raise click.UsageError(f"--{given[0].replace('_', '-')} cannot be combined with "
+                                   "--vary (the draw sets it)")
+    backgrounds = read_backgrounds(background_dir) if background_dir else None
 
     opts = GenerateOptions(
         scenario=scenario, frames=frames, fps=fps, seed=seed,
@@ -315,7 +335,7 @@ def generate(out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pu
         optics=replace(Optics(), read_noise=read_noise, shot_noise=shot_noise,
                        exposure_us=exposure_us),
         image_size=image_size, mm_per_px=mm_per_px, pre_ms=pre_ms, legs=legs, pin=not no_pin,
-        video=fmt == "avi",
+        video=fmt == "avi", vary=vary, backgrounds=backgrounds,
     )
     path = generate_movie(out_dir, opts, overwrite=overwrite)
     click.echo(f"wrote {path}")

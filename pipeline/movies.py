@@ -71,6 +71,10 @@ class FrameWriter:
                 raise ValueError("video frames must be uint8 (use an image folder for 16 bit)")
             if self._writer is None:
                 h, w = frame.shape
+                if h % 2 or w % 2:
+                    # OpenCV's FFV1 writer drops the odd row or column without a word
+                    raise ValueError(f"{self.path}: a video needs an even image size, not "
+                                     f"{w}×{h} (write an image folder instead)")
                 self._writer = cv2.VideoWriter(str(self.tmp), cv2.VideoWriter_fourcc(*"FFV1"),
                                                CONTAINER_FPS, (w, h), isColor=False)
                 if not self._writer.isOpened():

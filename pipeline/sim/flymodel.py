@@ -15,7 +15,7 @@ Lengths in millimetres, angles in radians.
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import trimesh
@@ -23,19 +23,84 @@ import trimesh
 from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
 from hullrec.morphology import Morphology
 
-__all__ = ["FlyModel", "FlyState", "PosedPart"]
+__all__ = ["FlyModel", "FlyShape", "FlyState", "Leg", "PosedPart"]
 
 # Ellipsoids for a 2.4 mm fly: (centre, semi-axes) in body coordinates before centring (mm).
-# The centres are placed so that the long principal axis of the body volume is exactly x_b
-# (within 0.001°): x_b is the body's long axis, as a reconstruction measures it.
-_BODY_PARTS = {
-    "head": ((0.971, 0.0, -0.018), (0.22, 0.30, 0.25)),
-    "thorax": ((0.43, 0.0, 0.147), (0.48, 0.39, 0.45)),
-    "abdomen": ((-0.53, 0.0, 0.094), (0.68, 0.33, 0.31)),
-}
+# The centres are placed so that the long principal axis of the body volume is x_b (within
+# 0.001°); other shapes are turned until it is (:class:`FlyShape`).
+_BODY_PARTS = (
+    ("head", (0.971, 0.0, -0.018), (0.22, 0.30, 0.25)),
+    ("thorax", (0.43, 0.0, 0.147), (0.48, 0.39, 0.45)),
+    ("abdomen", (-0.53, 0.0, 0.094), (0.68, 0.33, 0.31)),
+)
 _LEGS = [  # (root x, root y) on the ventral thorax, direction (x, y, z) in body coordinates
     (0.62, 0.10, (0.5, 0.5, -1.0)), (0.40, 0.12, (0.0, 0.6, -1.0)), (0.18, 0.10, (-0.6, 0.5, -1.0)),
 ]
+
+
+@dataclass(frozen=True)
+class Leg:
+    """One leg: a thin cylinder from a root under the thorax.
+
+    Attributes
+    ----------
+    root : (x, y, z)
+        Root in the coordinates of :attr:`FlyShape.parts` (mm, before centring).
+    direction : (x, y, z)
+        Direction of the leg (body coordinates; normalised when posed).
+    length_mm, radius_mm : float
+    """
+
+    root: tuple[float, float, float]
+    direction: tuple[float, float, float]
+    length_mm: float = 1.0
+    radius_mm: float = 0.03
+
+
+def _default_legs() -> tuple[Leg, ...]:
+    return tuple(Leg((x, side * y, -0.1), (d[0], side * d[1], d[2]))
+                 for x, y, d in _LEGS for side in (1.0, -1.0))
+
+
+@dataclass(frozen=True)
+class FlyShape:
+    """The shape of a fly, beyond the :class:`~hullrec.morphology.Morphology` constants.
+
+    The body is the union of ``parts`` (ellipsoids, sagittally symmetric); the model turns it
+    about ``y`` until its long principal axis is ``x_b``, centres it on its centroid and scales
+    it to the morphology's body length (head to abdomen tip along ``x_b``). Defaults: the
+    lab's 2.4 mm fly.
+
+    Attributes
+    ----------
+    parts : tuple of (name, centre, semi_axes)
+        Ellipsoids in mm (any scale: only proportions matter); one must be named ``thorax``
+        (the pin stands on it).
+    legs : tuple of Leg
+        Added when :attr:`FlyModel.legs` is set; coordinates like ``parts``.
+    wing_exponents : (a, b)
+        Planform ``c(r) = c_max · x^a (1 − x)^b / max``, ``x = r / R``: ``(0.5, 0.5)`` is the
+        ellipse; smaller ``a`` a broader base, larger ``b`` a more pointed tip.
+    hinge_mm : (x, y, z) or None
+        Left hinge in body coordinates from the body centroid (mm; the right one mirrored);
+        None: from the morphology (``com_offset_mm`` + ``hinge_mm``).
+    pin_base : (x, z) or None
+        Where the pin stands, in the coordinates of ``parts`` (None: on top of the thorax).
+    """
+
+    parts: tuple = _BODY_PARTS
+    legs: tuple[Leg, ...] = field(default_factory=_default_legs)
+    wing_exponents: tuple[float, float] = (0.5, 0.5)
+    hinge_mm: tuple[float, float, float] | None = None
+    pin_base: tuple[float, float] | None = None
+
+    def to_dict(self) -> dict:
+        return {"parts": [{"name": n, "centre": list(c), "semi_axes": list(a)}
+                          for n, c, a in self.parts],
+                "legs": [asdict(g) for g in self.legs],
+                "wing_exponents": list(self.wing_exponents),
+                "hinge_mm": None if self.hinge_mm is None else list(self.hinge_mm),
+                "pin_base": None if self.pin_base is None else list(self.pin_base)}
 
 
 @dataclass(frozen=True, eq=False)
@@ -94,29 +159,52 @@ def _cylinder(base, direction, length, radius, sections=16):
     return v, np.asarray(m.faces)
 
 
-def _inside_body(points, centring):
+def _inside(points, ellipsoids) -> np.ndarray:
+    """Whether points (n, 3) lie in any ellipsoid ``(centre, semi_axes, rotation)``."""
     inside = np.zeros(len(points), dtype=bool)
-    for centre, axes in _BODY_PARTS.values():
-        c = np.asarray(centre) - centring
-        inside |= np.sum(((points - c) / np.asarray(axes)) ** 2, axis=1) <= 1.0
+    for c, a, r in ellipsoids:
+        local = (np.asarray(points) - c) @ r  # coordinates along the ellipsoid's axes
+        inside |= np.sum((local / a) ** 2, axis=1) <= 1.0
     return inside
 
 
-@functools.lru_cache(maxsize=4)
-def _centroid(step: float) -> tuple[float, float, float]:
-    lo = np.min([np.subtract(c, a) for c, a in _BODY_PARTS.values()], axis=0)
-    hi = np.max([np.add(c, a) for c, a in _BODY_PARTS.values()], axis=0)
+def _body_grid(ellipsoids, step: float) -> np.ndarray:
+    reach = [np.sqrt((r**2) @ (a**2)) for _, a, r in ellipsoids]  # support along x, y, z
+    lo = np.min([c - e for (c, _, _), e in zip(ellipsoids, reach, strict=True)], axis=0)
+    hi = np.max([c + e for (c, _, _), e in zip(ellipsoids, reach, strict=True)], axis=0)
     axes = [np.arange(lo[k] + step / 2, hi[k], step) for k in range(3)]
     g = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    return tuple(g[_inside_body(g, np.zeros(3))].mean(axis=0))
+    return g[_inside(g, ellipsoids)]
 
 
-def body_centroid(scale: float = 1.0, step: float = 0.01) -> np.ndarray:
-    """Centroid (mm) of the union of the body ellipsoids, before centring (grid of ``step``).
+@functools.lru_cache(maxsize=16)
+def _placement(parts: tuple, body_length_mm: float, step_fraction: float = 1 / 240):
+    """Turn about y, scale and centre that put a body's long axis on x_b, centroid at 0.
 
-    The grid error of the centroid is far below a micrometre.
+    Returns ``(rotation (3, 3), scale, centring (3,))``: a point ``p`` of ``parts`` goes to
+    ``scale · rotation @ p − centring``. The grid (``step_fraction`` of the length) puts the
+    centroid and axis within a micrometre and 0.01°.
     """
-    return scale * np.asarray(_centroid(step))
+    raw = [(np.asarray(c, float), np.asarray(a, float), np.eye(3)) for _, c, a in parts]
+    extent = _x_extent(raw)
+    g = _body_grid(raw, step_fraction * extent)
+    q = g - g.mean(axis=0)
+    cxx, cxz, czz = np.mean(q[:, 0] ** 2), np.mean(q[:, 0] * q[:, 2]), np.mean(q[:, 2] ** 2)
+    ang = 0.5 * np.arctan2(2 * cxz, cxx - czz)  # the long axis in the x-z plane
+    cos, sin = np.cos(ang), np.sin(ang)
+    rot = np.array([[cos, 0.0, sin], [0.0, 1.0, 0.0], [-sin, 0.0, cos]])  # turns it onto x
+    turned = [(rot @ c, a, rot) for c, a, _ in raw]
+    scale = body_length_mm / _x_extent(turned)
+    centroid = _body_grid(turned, step_fraction * extent).mean(axis=0)
+    centroid[1] = 0.0  # sagittally symmetric
+    return rot, float(scale), scale * centroid
+
+
+def _x_extent(ellipsoids) -> float:
+    """Exact extent along x of a union of ellipsoids (their support functions)."""
+    reach = [np.sqrt(np.sum((r[0] * a) ** 2)) for _, a, r in ellipsoids]
+    return float(max(c[0] + h for (c, _, _), h in zip(ellipsoids, reach, strict=True))
+                 - min(c[0] - h for (c, _, _), h in zip(ellipsoids, reach, strict=True)))
 
 
 @dataclass(frozen=True, eq=False)
@@ -126,36 +214,49 @@ class FlyModel:
     Parameters
     ----------
     morphology : Morphology
+        Body length, wing span and chord, leading-edge share, pin size and lean, hinges.
     legs : bool
-        Add six thin legs under the thorax.
+        Add the shape's legs (by default six thin legs under the thorax).
     pin : bool
         Add the magnetic pin on the notum.
     subdivisions : int
         Icosphere subdivisions of the body ellipsoids (3: facets below 2 µm from the surface).
+    shape : FlyShape
+        Body parts, legs, planform exponents, hinge and pin positions.
     """
 
     morphology: Morphology = field(default_factory=Morphology)
     legs: bool = False
     pin: bool = True
     subdivisions: int = 3
+    shape: FlyShape = field(default_factory=FlyShape)
 
     def __post_init__(self):
-        m = self.morphology
-        scale = m.body_length_mm / 2.4
-        centring = body_centroid() * scale
-        parts = [_ellipsoid(np.asarray(c) * scale - centring, np.asarray(a) * scale,
-                            self.subdivisions) for c, a in _BODY_PARTS.values()]
+        m, sh = self.morphology, self.shape
+        rot, scale, centring = _placement(tuple((n, tuple(c), tuple(a)) for n, c, a in sh.parts),
+                                          float(m.body_length_mm))
+
+        def place(p):
+            return scale * np.asarray(p, float) @ rot.T - centring
+
+        ellipsoids, parts = [], []
+        for _name, c, a in sh.parts:
+            centre, axes = place(c), scale * np.asarray(a, float)
+            ellipsoids.append((centre, axes, rot))
+            v, f = _ellipsoid(np.zeros(3), axes, self.subdivisions)
+            parts.append((v @ rot.T + centre, f))
+        object.__setattr__(self, "_ellipsoids", tuple(ellipsoids))
         legs = []
         if self.legs:
-            for x, y, d in _LEGS:
-                for side in (1.0, -1.0):
-                    base = np.array([x, side * y, -0.1]) * scale - centring
-                    legs.append(_cylinder(base, (d[0], side * d[1], d[2]), 1.0 * scale,
-                                          0.03 * scale, sections=8))
+            for leg in sh.legs:
+                legs.append(_cylinder(place(leg.root), rot @ np.asarray(leg.direction, float),
+                                      leg.length_mm * scale, leg.radius_mm * scale, sections=8))
         object.__setattr__(self, "_body", tuple(parts + legs))
-        tc, ta = _BODY_PARTS["thorax"]
-        top = np.array([tc[0], 0.0, tc[2] + ta[2] * 0.9]) * scale - centring
-        tilt = m.pin_tilt_deg * np.pi / 180
+        thorax = {n: (c, a) for n, c, a in sh.parts}["thorax"]
+        tc, ta = np.asarray(thorax[0], float), np.asarray(thorax[1], float)
+        base = (tc[0], tc[2] + ta[2] * 0.9) if sh.pin_base is None else sh.pin_base
+        top = place([base[0], 0.0, base[1]])
+        tilt = m.pin_tilt_deg * np.pi / 180  # backward from z_b
         object.__setattr__(self, "_pin_base", top)
         object.__setattr__(self, "_pin_dir", np.array([-np.sin(tilt), 0.0, np.cos(tilt)]))
         object.__setattr__(self, "_pin", _cylinder(top, self._pin_dir, m.pin_length_mm,
@@ -166,7 +267,7 @@ class FlyModel:
         """Flat elliptical planform in wing coordinates (r, w, 0), w toward the leading edge."""
         m = self.morphology
         r = m.wing_span_mm * (1 - np.cos(np.linspace(0, np.pi, n))) / 2  # denser at the ends
-        c = m.chord_length_mm(r)
+        c = self.chord_length_mm(r)
         le = np.column_stack([r, m.leading_edge_fraction * c, np.zeros(n)])
         te = np.column_stack([r, -(1 - m.leading_edge_fraction) * c, np.zeros(n)])
         v = np.concatenate([le, te])
@@ -175,9 +276,27 @@ class FlyModel:
                                 np.column_stack([i + 1, n + i + 1, n + i])])
         return v, faces
 
+    def chord_length_mm(self, r_mm) -> np.ndarray:
+        """Local chord (mm) at distance ``r_mm`` from the hinge (the shape's exponents)."""
+        a, b = self.shape.wing_exponents
+        span = self.morphology.wing_span_mm
+        x = np.clip(np.asarray(r_mm, dtype=float) / span, 0.0, 1.0)
+        peak = (a / (a + b)) ** a * (b / (a + b)) ** b
+        return self.morphology.wing_chord_mm * x**a * (1 - x) ** b / peak
+
+    @property
+    def wing_area_mm2(self) -> float:
+        """Planform area (mm², trapezoidal rule on the mesh outline)."""
+        v = self._wing[0]
+        n = len(v) // 2
+        return float(np.trapezoid(v[:n, 1] - v[n:, 1], v[:n, 0]))
+
     # body-frame geometry -------------------------------------------------------------------
     def hinge_body(self, side: str) -> np.ndarray:
         """Wing hinge relative to the body centroid, body coordinates (mm)."""
+        if self.shape.hinge_mm is not None:
+            x, y, z = self.shape.hinge_mm
+            return np.array([x, y if side == "left" else -y, z], float)
         m = self.morphology
         return np.asarray(m.com_offset_mm) + m.hinge_body_mm(side)
 
@@ -193,8 +312,7 @@ class FlyModel:
 
     def inside_body(self, points_body: np.ndarray) -> np.ndarray:
         """Whether body-frame points (mm, relative to the centroid) are inside the body."""
-        scale = self.morphology.body_length_mm / 2.4
-        return _inside_body(np.asarray(points_body) / scale, body_centroid())
+        return _inside(np.asarray(points_body, float), self._ellipsoids)
 
     # posing --------------------------------------------------------------------------------
     def wing_frames(self, state: FlyState):

@@ -20,6 +20,7 @@ import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
+import cv2
 import numpy as np
 from tqdm import tqdm
 
@@ -28,9 +29,11 @@ from calibration.io import atomic_write_text
 from calibration.synthetic import lab_rig
 from hullrec.angles import body_angles, body_rotation
 
+from ..errors import InputError
 from ..movies import FrameWriter
 from ..tables import kinematics_table
 from .dynamics import Controller, simulate
+from .family import draw_variation, fit_background
 from .flymodel import FlyModel
 from .render import Optics, Renderer
 from .scenarios import (
@@ -41,7 +44,7 @@ from .scenarios import (
     pulse_for_deflection,
 )
 
-__all__ = ["GenerateOptions", "generate_movie"]
+__all__ = ["GenerateOptions", "generate_movie", "read_backgrounds"]
 
 log = logging.getLogger(__name__)
 
@@ -75,6 +78,13 @@ class GenerateOptions:
     legs, pin : bool
     video : bool
         FFV1 ``.avi`` per camera (default) rather than PNG folders.
+    vary : int or None
+        Draw the fly, rig and footage from the family of :mod:`pipeline.sim.family` with
+        this seed (then ``optics``, ``image_size``, ``mm_per_px``, ``legs`` and ``pin`` come
+        from the draw, except that ``pin=False`` still leaves the pin out).
+    backgrounds : tuple of numpy.ndarray or None
+        Real backgrounds, one per camera in calibration order (DN, any size: turned and
+        cropped, or enlarged, to each image), composited as background × transmission.
     """
 
     scenario: str = "pitch-up"
@@ -91,6 +101,39 @@ class GenerateOptions:
     legs: bool = False
     pin: bool = True
     video: bool = True
+    vary: int | None = None
+    backgrounds: tuple | None = None
+
+
+_IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
+
+
+def read_backgrounds(folder: str | os.PathLike, n: int = 3) -> tuple[np.ndarray, ...]:
+    """The background images of a folder, one per camera in name order, as 8-bit DN.
+
+    Raises
+    ------
+    InputError
+        Not a folder, not ``n`` images, or an image that cannot be read (the message names it).
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise InputError(f"{folder}: not a folder of background images")
+    files = sorted(p for p in folder.iterdir() if p.suffix.lower() in _IMAGE_SUFFIXES)
+    if len(files) != n:
+        raise InputError(f"{folder}: {len(files)} background images, need one per camera ({n})")
+    out = []
+    for f in files:
+        img = cv2.imread(str(f), cv2.IMREAD_UNCHANGED)
+        if img is None or img.size == 0:
+            raise InputError(f"{f}: not a readable image")
+        if img.ndim == 3:
+            img = cv2.cvtColor(img[..., :3], cv2.COLOR_BGR2GRAY)
+        img = img.astype(np.float32)
+        if img.max() > 255:
+            img /= 257.0  # 16-bit to the renderer's 8-bit range
+        out.append(img)
+    return tuple(out)
 
 
 def _finite_or_none(x: float):
@@ -112,14 +155,22 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     out = Path(out_dir)
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise FileExistsError(f"{out}: exists and is not empty (use --overwrite)")
+    w, h = options.image_size
+    if options.video and options.vary is None and (w % 2 or h % 2):
+        raise InputError(f"--image-size {w}x{h}: a video needs an even width and height "
+                         "(or use --format png)")
     sc = SCENARIOS[options.scenario]
     if options.pre_ms is not None:
         sc = replace(sc, pre_ms=options.pre_ms)
     frames = options.frames or sc.frames
     fps = options.fps
     rng = np.random.default_rng(options.seed)
-    rig = lab_rig(seed=options.seed, size=options.image_size,
-                  mm_per_px=options.mm_per_px or sc.mm_per_px)
+    variation = None if options.vary is None else draw_variation(options.vary)
+    if variation is None:
+        rig = lab_rig(seed=options.seed, size=options.image_size,
+                      mm_per_px=options.mm_per_px or sc.mm_per_px)
+    else:
+        sc = variation.scenario(sc)
     phase = float(rng.uniform(0, 360))
     cfg = flight_config(sc, fps=fps, frames=frames, controller=options.controller,
                         pulse_ms=options.pulse_ms)
@@ -143,9 +194,25 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     origin = -provisional.position.mean(axis=0)
     states = flight_states(result, t_frames, sc, origin)
 
-    model = FlyModel(morphology=cfg.morphology, legs=options.legs, pin=options.pin)
-    renderer = Renderer(rig, options.optics, seed=int(rng.integers(2**31)))
-    offsets = options.optics.sample_offsets()
+    if variation is None:
+        model = FlyModel(morphology=cfg.morphology, legs=options.legs, pin=options.pin)
+        optics = options.optics
+    else:
+        model = variation.model(pin=options.pin)
+        optics = variation.optics
+        rig = variation.rig(float(np.ptp(states.position, axis=0).max()))
+    backgrounds = None
+    if options.backgrounds is not None:
+        if len(options.backgrounds) != len(rig.cameras):
+            raise ValueError(f"{len(options.backgrounds)} backgrounds for "
+                             f"{len(rig.cameras)} cameras")
+        crops = ([c.background_crop for c in variation.cameras] if variation is not None
+                 else [(0.5, 0.5, 0)] * len(rig.cameras))
+        backgrounds = [fit_background(b, (c.width, c.height), crop) for b, c, crop
+                       in zip(options.backgrounds, rig.cameras, crops, strict=True)]
+    renderer = Renderer(rig, optics, seed=int(rng.integers(2**31)), backgrounds=backgrounds)
+    lamp = np.random.default_rng([options.seed, 0x1a])
+    offsets = optics.sample_offsets()
 
     tmp = out.with_name(f".{out.name}.partial")
     if tmp.exists():
@@ -157,15 +224,19 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
         for i in tqdm(range(frames), desc=f"render {out.name}", unit="frame",
                       disable=None if progress else True):
             sub = flight_states(result, t_frames[i] + offsets, sc, origin)
-            images = renderer.render([model.pose(sub.state(k)) for k in range(len(offsets))])
+            images = renderer.render([model.pose(sub.state(k)) for k in range(len(offsets))],
+                                     light=optics.light(t_frames[i], lamp))
             for w, img in zip(writers, images, strict=True):
                 w.write(img)
         for w in writers:
             w.close()
         render_s = time.perf_counter() - t0
-        write_calibration(tmp / "calibration.toml", rig,
-                          comment=f"hullrec generate: lab-like rig, seed {options.seed}")
-        notes = f"hullrec generate --scenario {sc.name} --seed {options.seed}: {sc.description}"
+        kind = (f"lab-like rig, seed {options.seed}" if variation is None
+                 else f"rig of the family draw --vary {options.vary}")
+        write_calibration(tmp / "calibration.toml", rig, comment=f"hullrec generate: {kind}")
+        vary = "" if variation is None else f" --vary {options.vary}"
+        notes = (f"hullrec generate --scenario {sc.name} --seed {options.seed}{vary}: "
+                 f"{sc.description}")
         atomic_write_text(tmp / "movie.toml", _movie_toml(fps, onset, options.pulse_ms, notes))
         t_sim = result.t
         extra = {
@@ -196,9 +267,16 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
             "pitch_ref_deg": cfg.pitch_ref_deg,
             "stroke": asdict(result.stroke),
             "morphology": cfg.morphology.to_dict(),
-            "fly_model": {"legs": options.legs, "pin": options.pin},
+            "fly_model": {"legs": model.legs, "pin": model.pin,
+                          "morphology": model.morphology.to_dict(),
+                          "shape": model.shape.to_dict(),
+                          "hinges_body_mm": {side: model.hinge_body(side).tolist()
+                                             for side in ("left", "right")},
+                          "wing_area_mm2": model.wing_area_mm2},
+            "variation": None if variation is None else variation.to_dict(),
+            "real_backgrounds": backgrounds is not None,
             "origin_mm": origin.tolist(),
-            "optics": options.optics.to_dict(),
+            "optics": optics.to_dict(),
             "cameras": [{"name": c.name, "width": c.width, "height": c.height,
                          "dlt": c.dlt.tolist()} for c in rig.cameras],
             "video": options.video,

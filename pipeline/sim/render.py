@@ -14,6 +14,7 @@ DLT, so geometry is as right as the calibration. Pixel coordinates are OpenCV's.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from dataclasses import asdict, dataclass
 
@@ -51,6 +52,9 @@ class Optics:
         Exposure time (µs); 0 means no motion blur.
     blur_samples : int
         Instants rendered within the exposure.
+    flicker, flicker_hz : float
+        Lamp flicker: the light varies as ``1 + flicker · sin(2π flicker_hz t)`` (relative
+        amplitude; 0 = steady light) plus a random part of half that SD per frame.
     """
 
     supersample: int = 4
@@ -65,6 +69,8 @@ class Optics:
     shot_noise: float = 0.02
     exposure_us: float = 20.0
     blur_samples: int = 3
+    flicker: float = 0.0
+    flicker_hz: float = 100.0
 
     def transmission(self, part: str) -> float:
         if part == "pin":
@@ -82,6 +88,13 @@ class Optics:
 
     def to_dict(self) -> dict:
         return asdict(self)
+
+    def light(self, t_s: float, rng: np.random.Generator) -> float:
+        """Relative brightness of the lamp at time ``t_s`` (s)."""
+        if self.flicker <= 0:
+            return 1.0
+        return float(1 + self.flicker * (math.sin(2 * math.pi * self.flicker_hz * t_s)
+                                         + 0.5 * rng.standard_normal()))
 
 
 def _fill_convex(mask: np.ndarray, hull: np.ndarray) -> None:
@@ -151,16 +164,28 @@ class Renderer:
     optics : Optics
     seed : int
         Seeds the background of each camera and the sensor noise.
+    backgrounds : sequence of numpy.ndarray, optional
+        One background per camera, shape (height, width) in DN (e.g. real images of a rig);
+        by default smooth synthetic ones (vignetting, a gradient) from ``optics``.
     """
 
-    def __init__(self, calibration: Calibration, optics: Optics | None = None, seed: int = 0):
+    def __init__(self, calibration: Calibration, optics: Optics | None = None, seed: int = 0,
+                 backgrounds: Sequence[np.ndarray] | None = None):
         for cam in calibration.cameras:
             if cam.width is None or cam.height is None:
                 raise ValueError(f"camera {cam.name!r}: the renderer needs its image size")
         self.calibration = calibration
         self.optics = optics or Optics()
         self.rng = np.random.default_rng(seed)
-        self.backgrounds = [self._background(c.width, c.height) for c in calibration.cameras]
+        if backgrounds is None:
+            self.backgrounds = [self._background(c.width, c.height)
+                                for c in calibration.cameras]
+        else:
+            self.backgrounds = [np.asarray(b, np.float32) for b in backgrounds]
+            for b, c in zip(self.backgrounds, calibration.cameras, strict=True):
+                if b.shape != (c.height, c.width):
+                    raise ValueError(f"camera {c.name!r}: background of {b.shape[1]}×"
+                                     f"{b.shape[0]} px for an image of {c.width}×{c.height}")
 
     def _background(self, w: int, h: int) -> np.ndarray:
         o = self.optics
@@ -190,12 +215,16 @@ class Renderer:
             out.append(total / len(samples))
         return out
 
-    def render(self, samples: Sequence[Mapping[str, PosedPart]], *, noise: bool = True):
-        """8-bit images, one per camera, of the parts posed at each exposure sample."""
+    def render(self, samples: Sequence[Mapping[str, PosedPart]], *, noise: bool = True,
+               light: float = 1.0):
+        """8-bit images, one per camera, of the parts posed at each exposure sample.
+
+        ``light`` scales the backlight (lamp flicker, :meth:`Optics.light`).
+        """
         images = []
         o = self.optics
         for bg, t in zip(self.backgrounds, self.transmission(samples), strict=True):
-            img = bg * t
+            img = (np.float32(light) * bg) * t
             if noise:
                 sd = np.sqrt(o.read_noise**2 + o.shot_noise * np.maximum(img, 0))
                 img = img + sd * self.rng.standard_normal(img.shape, dtype=np.float32)
