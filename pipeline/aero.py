@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
 from hullrec.morphology import Morphology
 
 __all__ = [
@@ -28,6 +29,7 @@ __all__ = [
     "body_axes_torque",
     "cross",
     "force_coefficients",
+    "still_body_pitch_torque",
     "wing_load",
 ]
 
@@ -141,3 +143,39 @@ def body_axes_torque(torque: np.ndarray, body_rotation: np.ndarray) -> np.ndarra
     r = np.asarray(body_rotation, dtype=float)
     local = np.einsum("...ji,...j->...i", r, t)  # components on x_b, y_b, z_b
     return np.stack([local[..., 0], -local[..., 1], local[..., 2]], axis=-1)
+
+
+def still_body_pitch_torque(t: np.ndarray, wings: dict, morphology: Morphology) -> np.ndarray:
+    """Pitch torque of rigid flapping wings on a body held still in still air.
+
+    The body frame is the lab frame (a body at rest feels the same torque about its own axes
+    whatever its attitude); each wing turns about its hinge (``morphology.hinge_body_mm``,
+    above and ahead of the centre of mass), its tip velocity is the time derivative of the
+    span vector (second-order differences over ``t``), and :func:`wing_load` gives its force
+    and torque about the centre of mass. This is the calculation behind the paper's Fig. 4.
+
+    Parameters
+    ----------
+    t : array_like, shape (n,)
+        Time (s), increasing; a fine grid (tens of samples per half-stroke) keeps the
+        differentiation error small.
+    wings : dict of str to tuple of array_like
+        ``side`` (``"left"``, ``"right"``) → ``(stroke, deviation, wing_pitch)``, each of
+        shape (n,), radians (docs/conventions.md, wing Euler angles).
+    morphology : Morphology
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+        Pitch torque (N·m), + nose up, summed over the wings given.
+    """
+    t = np.asarray(t, dtype=float)
+    r_body = body_rotation(0.0, 0.0, 0.0)
+    r_sp = stroke_plane_rotation(r_body, morphology.beta)
+    total = np.zeros((len(t), 3))
+    for side, (phi, theta, eta) in wings.items():
+        s, c = wing_vectors(phi, theta, eta, r_sp, side)
+        u_tip = morphology.wing_span_mm * 1e-3 * np.gradient(s, t, axis=0, edge_order=2)
+        hinge = np.broadcast_to(morphology.hinge_body_mm(side) * 1e-3, s.shape)
+        total += wing_load(s, c, hinge, u_tip, morphology).torque
+    return body_axes_torque(total, r_body)[..., 1]

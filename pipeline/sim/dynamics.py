@@ -33,12 +33,14 @@ __all__ = [
     "Controller",
     "FlightConfig",
     "FlightResult",
+    "PitchForcing",
     "Pulse",
     "WingStroke",
     "cycle_mean_load",
     "mean_pitch_acceleration",
     "periodic_motion",
     "simulate",
+    "simulate_tethered",
     "stroke_angles",
     "trim",
 ]
@@ -574,3 +576,121 @@ def simulate(config: FlightConfig) -> FlightResult:
 
     return FlightResult(force=out_force, torque=out_torque, stroke=stroke,
                         config=config, **out)
+
+
+@dataclass(frozen=True)
+class PitchForcing:
+    """A prescribed sinusoidal body pitch, as for a fly tethered to a gimbal turning it in pitch
+    (Dickinson 1999; the paper's supplement: 25°, period 630 ms)::
+
+        θ(t) = θ_ref + Σ_i A_i sin(2π t / T_i)
+
+    Several components (e.g. a second, faster sine) make the pitch acceleration independent of
+    the pitch deflection, which a single sine cannot: there ``θ̈ = −ω² Δθ``.
+
+    Attributes
+    ----------
+    amplitude_deg : tuple of float
+        ``A_i`` (deg).
+    period_ms : tuple of float
+        ``T_i`` (ms), positive.
+    """
+
+    amplitude_deg: tuple[float, ...] = (25.0,)
+    period_ms: tuple[float, ...] = (630.0,)
+
+    def __post_init__(self):
+        a, p = tuple(self.amplitude_deg), tuple(self.period_ms)
+        if not a or len(a) != len(p):
+            raise ValueError("give one period for every amplitude of the pitch forcing")
+        if not all(math.isfinite(x) for x in a + p) or min(p) <= 0:
+            raise ValueError("the pitch forcing needs finite amplitudes and positive periods")
+        object.__setattr__(self, "amplitude_deg", a)
+        object.__setattr__(self, "period_ms", p)
+
+    def _parts(self):
+        return [(amp, 2 * math.pi / (per * 1e-3)) for amp, per in
+                zip(self.amplitude_deg, self.period_ms, strict=True)]
+
+    def deflection_deg(self, t) -> np.ndarray:
+        """``θ − θ_ref`` (deg) at times ``t`` (s)."""
+        t = np.asarray(t, dtype=float)
+        return sum(amp * np.sin(w * t) for amp, w in self._parts())
+
+    def rate_deg_s(self, t) -> np.ndarray:
+        """``θ̇`` (deg/s) at times ``t`` (s)."""
+        t = np.asarray(t, dtype=float)
+        return sum(amp * w * np.cos(w * t) for amp, w in self._parts())
+
+    def mean_deg(self, t_from, t_to) -> np.ndarray:
+        """Mean of ``θ − θ_ref`` (deg) over ``[t_from, t_to]`` (s), exact."""
+        a, b = np.asarray(t_from, dtype=float), np.asarray(t_to, dtype=float)
+        return sum(amp * (np.cos(w * a) - np.cos(w * b)) / w for amp, w in self._parts()) \
+            / (b - a)
+
+
+def simulate_tethered(config: FlightConfig, forcing: PitchForcing) -> FlightResult:
+    """A tethered fly whose body pitch is imposed (:class:`PitchForcing`); its controller
+    answers with the front stroke angle.
+
+    The body is held at the origin, in still air, with its pitch following ``forcing`` about
+    ``config.pitch_ref_deg`` (the oscillation has been running before the first sample); the
+    stroke is trimmed there as in :func:`simulate` (forward speed 0). ``config.controller``
+    acts throughout (``settle_controller`` is not used) on the same inputs as in
+    :func:`simulate`: one-wingbeat means of the deflection and the rate centred on
+    ``t − ΔT`` (continuous mode) or over the wingbeat before each back flip (wingbeat mode),
+    here computed exactly from the prescribed motion. The aerodynamic force and torque are
+    those of the wings on the moving body.
+
+    Returns
+    -------
+    FlightResult
+        One row per output frame from ``-settle_ms`` to ``end_ms``; ``x``, ``z``, ``vx``,
+        ``vz`` are zero.
+
+    Raises
+    ------
+    ValueError
+        A pulse is given (a tethered fly takes none) or the fly cannot be trimmed.
+    """
+    if config.pulse.accel_rad_s2 != 0:
+        raise ValueError("a tethered fly with a prescribed pitch takes no torque pulse")
+    m = config.morphology
+    stroke = config.stroke
+    if config.trim:
+        t_ = trim(stroke, m, config.pitch_ref_deg)
+        stroke = replace(stroke, phi_front_deg=t_.phi_front_deg, phi_back_deg=t_.phi_back_deg)
+    dt = 1.0 / config.fps
+    n_pre = round(config.settle_ms * 1e-3 / dt)
+    n = n_pre + math.floor(config.end_ms * 1e-3 / dt + 1e-9) + 1
+    t = (np.arange(n) - n_pre) * dt
+    ctrl = config.controller
+    period = stroke.period
+    if ctrl.mode == "continuous":
+        t_hi = np.minimum(t, t - ctrl.delay_ms * 1e-3 + period / 2)
+        d = forcing.mean_deg(t_hi - period, t_hi)
+        r = (forcing.deflection_deg(t_hi) - forcing.deflection_deg(t_hi - period)) / period
+        dphi = np.asarray(ctrl.output(d, r), dtype=float)
+    else:
+        # the value set at the last back flip (ωt + phase = π/2 + 2πk) from the beat before it
+        w = 2 * math.pi / period
+        ph = math.radians(stroke.phase_deg)
+        k = np.floor((w * t + ph - math.pi / 2) / (2 * math.pi))
+        flip = (math.pi / 2 + 2 * math.pi * k - ph) / w
+        d = forcing.mean_deg(flip - period, flip)
+        r = (forcing.deflection_deg(flip) - forcing.deflection_deg(flip - period)) / period
+        dphi = np.asarray(ctrl.output(d, r), dtype=float)
+    pf_max = stroke.phi_back_deg - PHI_FRONT_GAP_DEG
+    raw = stroke.phi_front_deg + dphi
+    pf = np.clip(raw, PHI_FRONT_MIN_DEG, pf_max)
+    moving = (ctrl.mode == "continuous") & (pf == raw)
+    if ctrl.limit_deg is not None:
+        moving &= np.abs(dphi) < ctrl.limit_deg
+    rate = np.where(moving, np.gradient(pf, t), 0.0) if n > 1 else np.zeros(n)
+    pitch = np.radians(config.pitch_ref_deg + forcing.deflection_deg(t))
+    pitch_rate = np.radians(forcing.rate_deg_s(t))
+    force, torque = aero_load(t, pitch, pitch_rate, np.zeros((n, 3)), stroke, m, pf, rate)
+    zero = np.zeros(n)
+    return FlightResult(t=t, x=zero, z=zero.copy(), vx=zero.copy(), vz=zero.copy(),
+                        pitch=pitch, pitch_rate=pitch_rate, phi_front=pf, phi_front_rate=rate,
+                        force=force, torque=torque, stroke=stroke, config=config)
