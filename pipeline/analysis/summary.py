@@ -12,13 +12,17 @@ from hullrec.morphology import Morphology
 
 from ..errors import InputError
 from ..tables import KINEMATICS_COLUMNS, WINGBEATS_COLUMNS
+from .acceleration import peak_pitch_acceleration
+from .attribution import wing_angle_attribution
 from .control import fit_controller
+from .models import back_flip_times, compare_controllers
 from .timing import perturbation_timing
 from .torque import quasi_steady_torque
 from .wingbeats import find_wingbeats
 
-__all__ = ["MIN_DEFLECTION_DEG", "analyze_file", "analyze_table", "checked_table",
-           "controller_inputs", "pitch_series", "window_mean", "window_rate", "write_analysis"]
+__all__ = ["MIN_DEFLECTION_DEG", "analyze_file", "analyze_table", "attribute_table",
+           "checked_table", "controller_inputs", "pitch_series", "window_mean", "window_rate",
+           "write_analysis"]
 
 #: Below this wingbeat-mean pitch deflection a movie counts as unperturbed (no controller).
 MIN_DEFLECTION_DEG = 5.0
@@ -75,6 +79,9 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     pre = beats.t_ms < 0
     base = np.nanmean(front[pre]) if np.isfinite(front[pre]).any() else front[0]
     dphi = front - base
+    back = beats.phi_back["mean"]
+    base_back = np.nanmean(back[pre]) if np.isfinite(back[pre]).any() else back[0]
+    dphi_back = back - base_back
 
     wb = pd.DataFrame({
         "beat": np.arange(len(beats)),
@@ -90,6 +97,7 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
         "right_phi_front_deg": beats.phi_front["right"],
         "left_phi_back_deg": beats.phi_back["left"],
         "right_phi_back_deg": beats.phi_back["right"],
+        "delta_phi_back_deg": dphi_back,
     })
     wb = wb[[*WINGBEATS_COLUMNS, *(c for c in wb.columns if c not in WINGBEATS_COLUMNS)]]
     timing = perturbation_timing(t, pitch, beats.t_ms, dphi)
@@ -108,12 +116,18 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
         "controller_p": None,
         "controller_i": None,
         "controller_reason": None,
+        "phi_back_baseline_deg": float(base_back),
+        "peak_acceleration": None,
+        "controller_models": None,
+        "attribution": None,
+        "extras_reason": None,
     }
     if not np.isfinite(timing.max_deflection_deg) or \
             abs(timing.max_deflection_deg) < MIN_DEFLECTION_DEG:
         summary["controller_reason"] = (
             f"no perturbation: the pitch deflection ({timing.max_deflection_deg:.1f}°) is "
             f"below {MIN_DEFLECTION_DEG:g}°")
+        summary["extras_reason"] = summary["controller_reason"]
         summary["latency_ms"] = summary["correction_time_ms"] = None
         return wb, summary
     use = (beats.t_ms >= -10.0) & (beats.t_ms <= fit_window_ms)
@@ -129,7 +143,84 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
             summary[key] = fit.to_dict()
         except ValueError as exc:
             summary["controller_reason"] = str(exc)
+    summary.update(_extras(table, fps, t, pitch, beats, wb, timing, period, use, morphology))
     return wb, summary
+
+
+def _extras(table, fps, t, pitch, beats, wb, timing, period, use, morphology) -> dict:
+    """The analyses after the controller fit: peak corrective acceleration (Fig. 5a-b), the
+    controller model comparison and the wing-angle attribution (Fig. 4); each ``None`` with
+    its reason in ``extras_reason`` when it cannot be made."""
+    out, reasons = {}, []
+    deflection = timing.max_deflection_deg
+    try:
+        out["peak_acceleration"] = peak_pitch_acceleration(
+            t, window_mean(t, pitch, period), deflection, beats.t_ms,
+            wb["delta_phi_front_deg"].to_numpy(), wb["delta_phi_back_deg"].to_numpy(),
+            period).to_dict()
+    except ValueError as exc:
+        reasons.append(f"peak acceleration: {exc}")
+    dtheta, rate = controller_inputs(t, pitch, period, timing.pitch_ref_deg)
+    try:
+        both = table[["left_stroke_deg", "right_stroke_deg"]].to_numpy(float)
+        n_fin = np.isfinite(both).sum(1)
+        stroke = np.where(n_fin > 0, np.nansum(both, 1) / np.maximum(n_fin, 1), np.nan)
+        out["controller_models"] = compare_controllers(
+            beats.t_ms[use], wb["delta_phi_front_deg"].to_numpy()[use], t, dtheta, rate,
+            window_rate(t, rate, period), raw_delta_pitch_deg=pitch - timing.pitch_ref_deg,
+            back_flip_ms=back_flip_times(t, stroke, beats.start, beats.stop)[use]).to_dict()
+    except ValueError as exc:
+        reasons.append(f"controller models: {exc}")
+    try:
+        out["attribution"] = wing_angle_attribution(table, beats, fps, deflection,
+                                                    morphology=morphology).to_dict()
+    except ValueError as exc:
+        reasons.append(f"attribution: {exc}")
+    out["extras_reason"] = "; ".join(reasons) or None
+    return out
+
+
+def attribute_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
+                    baseline_beat: int | None = None, corrective_beat: int | None = None,
+                    morphology: Morphology | None = None, name: str = "kinematics"):
+    """The wing-angle attribution (Fig. 4) of one kinematics table, with beats optionally
+    chosen by the user.
+
+    Returns
+    -------
+    attribution : Attribution
+    wingbeats : Wingbeats
+
+    Raises
+    ------
+    InputError
+        A bad table, too few wingbeats, no deflection, or a beat that cannot be used.
+    """
+    table, _ = checked_table(table, fps, onset_frame, name)
+    t, pitch = pitch_series(table, fps, onset_frame)
+    if np.isfinite(pitch).sum() < 8:
+        raise InputError(f"{name}: too few frames with a body pitch")
+    try:
+        beats = find_wingbeats(t, table["left_stroke_deg"].to_numpy(float),
+                               table["right_stroke_deg"].to_numpy(float))
+    except ValueError as exc:
+        raise InputError(f"{name}: {exc}") from None
+    if len(beats) < 3:
+        raise InputError(f"{name}: only {len(beats)} wingbeats found (need 3 or more)")
+    front = beats.phi_front["mean"]
+    pre = beats.t_ms < 0
+    base = np.nanmean(front[pre]) if np.isfinite(front[pre]).any() else front[0]
+    timing = perturbation_timing(t, pitch, beats.t_ms, front - base)
+    if not abs(timing.max_deflection_deg) >= MIN_DEFLECTION_DEG:
+        raise InputError(f"{name}: no perturbation to correct (the pitch deflection, "
+                         f"{timing.max_deflection_deg:.1f}°, is below {MIN_DEFLECTION_DEG:g}°)")
+    try:
+        return wing_angle_attribution(table, beats, fps, timing.max_deflection_deg,
+                                      baseline_beat=baseline_beat,
+                                      corrective_beat=corrective_beat,
+                                      morphology=morphology), beats
+    except ValueError as exc:
+        raise InputError(f"{name}: {exc}") from None
 
 
 def _listing(values, k: int = 5) -> str:
