@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import functools
 import logging
+import math
 from dataclasses import replace
 
 import click
@@ -216,19 +217,27 @@ def _controller_options(func):
 @click.option("--deflection", type=float, default=None,
               help="Find the pulse giving this maximum deflection under PI (default 25).")
 @click.option("--pulse-ms", type=click.FloatRange(min=0), default=5.0, show_default=True)
-@click.option("--end-ms", type=click.FloatRange(min=1), default=300.0, show_default=True)
+@click.option("--sine-deg", type=float, multiple=True,
+              help="Tethered fly: impose a sinusoidal body pitch of this amplitude (deg; "
+                   "repeat with --sine-period-ms for a sum of sines; the paper's case: 25).")
+@click.option("--sine-period-ms", type=click.FloatRange(min=0, min_open=True), multiple=True,
+              help="Period of each --sine-deg (ms; the paper's case: 630).")
+@click.option("--end-ms", type=click.FloatRange(min=1), default=None,
+              help="Last time simulated (ms) [default: 300; with --sine two periods of the "
+                   "slowest sine].")
 @click.option("--settle-ms", type=click.FloatRange(min=0), default=100.0, show_default=True,
-              help="Steady flight under PI before the pulse.")
+              help="Steady flight under PI before the pulse (time recorded before t = 0).")
 @click.option("--fps", type=click.FloatRange(min=1), default=8000.0, show_default=True,
               help="Output samples per second.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False),
               help="CSV time series to write.")
 @click.option("--figure", type=click.Path(dir_okay=False), default=None,
-              help="Also draw body pitch against time (PNG).")
+              help="Also draw body pitch (and with --sine φ_front) against time (PNG).")
 @user_errors
 def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflection, pulse_ms,
-             end_ms, settle_ms, fps, output, figure):
-    """Flight dynamics only (no video): pitch perturbation and correction."""
+             sine_deg, sine_period_ms, end_ms, settle_ms, fps, output, figure):
+    """Flight dynamics only (no video): pitch perturbation and correction, or (--sine) a
+    tethered fly under an imposed pitch oscillation."""
     import pandas as pd
 
     from calibration.io import atomic_write_text
@@ -240,6 +249,36 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
     if pulse_accel is not None and deflection is not None:
         raise click.UsageError("give --pulse or --deflection, not both")
     kinds = list(CONTROLLERS) if controller == "all" else [controller]
+    if sine_deg or sine_period_ms:
+        if pulse_accel is not None or deflection is not None:
+            raise click.UsageError("a tethered fly (--sine-deg) takes no --pulse or "
+                                   "--deflection")
+        if len(sine_deg) != len(sine_period_ms):
+            raise click.UsageError("give one --sine-period-ms for every --sine-deg")
+        forcing = dyn.PitchForcing(sine_deg, sine_period_ms)
+        base = dyn.FlightConfig(settle_ms=settle_ms, fps=fps, end_ms=end_ms if end_ms
+                                is not None else 2 * max(sine_period_ms))
+        click.echo("tethered: pitch " + " + ".join(
+            f"{a:g}° sin(2π t / {p:g} ms)" for a, p in zip(sine_deg, sine_period_ms,
+                                                           strict=True)) + " about 45°")
+        click.echo(f"{'controller':<10} {'dphi_min':>8} {'dphi_max':>8}")
+        results, tables = {}, []
+        for kind in kinds:
+            cfg = replace(base, controller=dyn.Controller(kind, ki, kp_ms, delay_ms, mode,
+                                                          limit))
+            r = dyn.simulate_tethered(cfg, forcing)
+            results[kind] = r
+            dphi = r.phi_front - r.stroke.phi_front_deg
+            click.echo(f"{kind:<10} {dphi.min():>8.2f} {dphi.max():>8.2f}")
+            tables.append(flight_table(r).assign(controller=kind))
+        atomic_write_text(output, pd.concat(tables).to_csv(index=False, float_format="%.8g"))
+        click.echo(f"wrote {output}")
+        if figure:
+            from .report import write_tethered_figure
+
+            click.echo(f"wrote {write_tethered_figure(results, figure)}")
+        return
+    end_ms = 300.0 if end_ms is None else end_ms
     base = dyn.FlightConfig(
         settle_controller=dyn.Controller("pi", ki, kp_ms, delay_ms, mode),
         pulse=dyn.Pulse(0.0 if pulse_accel is None else pulse_accel, 0.0, pulse_ms),
@@ -411,7 +450,124 @@ def analyze(kinematics, fps, onset_frame, out):
                    f"[{c['K_p_ms_ci'][0]:.1f}, {c['K_p_ms_ci'][1]:.1f}], ΔT "
                    f"{c['delta_T_ms']:.1f} ms [{c['delta_T_ms_ci'][0]:.1f}, "
                    f"{c['delta_T_ms_ci'][1]:.1f}], RMS {c['rms_deg']:.1f}°")
+    models = s.get("controller_models")
+    if models:
+        click.echo(f"controller models: best by AIC {models['best_aic'].upper()}, by BIC "
+                   f"{models['best_bic'].upper()}; delay read {models['preferred_reading']} "
+                   f"(ΔAIC wingbeat − continuous {models['reading_delta_aic']:+.1f})")
+    attr = s.get("attribution")
+    if attr:
+        shares = {c["label"]: c["share_pct"] for c in attr["combinations"]}
+        click.echo(f"stroke alone gives {_pct(shares['stroke'])} of the correction, deviation "
+                   f"alone {_pct(shares['deviation'])}, wing pitch alone "
+                   f"{_pct(shares['pitch'])} (hullrec attribute for all 8)")
+    if s.get("extras_reason") and s.get("controller") is not None:
+        click.echo(f"not computed: {s['extras_reason']}")
     click.echo(f"wrote {out}/wingbeats.csv and {out}/summary.json")
+
+
+def _finite(x):
+    """``x`` with NaN and infinite floats as None (for JSON)."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    return x
+
+
+def _pct(v) -> str:
+    return "-" if v is None else f"{v:.0f} %"
+
+
+@cli.command()
+@click.argument("path", type=click.Path(exists=True))
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Frames per second (default: from OUT/MOVIE/summary.json).")
+@click.option("--onset-frame", type=click.IntRange(min=0), default=None,
+              help="Frame of the perturbation onset (default: from summary.json).")
+@click.option("--baseline-beat", type=click.IntRange(min=0), default=None,
+              help="Non-manoeuvring wingbeat to use (index in wingbeats.csv).")
+@click.option("--corrective-beat", type=click.IntRange(min=0), default=None,
+              help="Corrective wingbeat to use (index in wingbeats.csv).")
+@click.option("--figure", type=click.Path(dir_okay=False), default=None,
+              help="Draw the combinations' shares (the paper's Fig. 4) to this PNG.")
+@user_errors
+def attribute(path, fps, onset_frame, baseline_beat, corrective_beat, figure):
+    """Which wing angle corrects pitch: the 8 combinations of stroke, deviation and wing pitch
+    from a non-manoeuvring and a corrective wingbeat (PATH: OUT/MOVIE, or a kinematics CSV
+    with --fps and --onset-frame)."""
+    from .analysis.files import attribute_path
+
+    a, name = attribute_path(path, fps=fps, onset_frame=onset_frame,
+                             baseline_beat=baseline_beat, corrective_beat=corrective_beat)
+    click.echo(f"non-manoeuvring beat {a.baseline_beat} (t {a.baseline_t_ms:.1f} ms), "
+               f"corrective beat {a.corrective_beat} (t {a.corrective_t_ms:.1f} ms), "
+               f"{a.period_ms:.2f} ms; all corrective: {a.correction_deg:+.3f}° per beat "
+               f"(nose {'up' if a.direction > 0 else 'down'})")
+    click.echo(f"{'corrective angles':<24} {'dpitch_deg':>10} {'torque_nNm':>10} "
+               f"{'share':>7}")
+    for c in a.combinations:
+        share = "-" if not math.isfinite(c.share_pct) else f"{c.share_pct:.1f} %"
+        click.echo(f"{c.label:<24} {c.delta_pitch_deg:>10.3f} {c.mean_torque_nNm:>10.3f} "
+                   f"{share:>7}")
+    if figure:
+        from .report import write_attribution_figure
+
+        click.echo(f"wrote {write_attribution_figure(a.to_dict(), figure, title=name)}")
+
+
+@cli.command("fit-sinusoid")
+@click.argument("table", type=click.Path(dir_okay=False))
+@click.option("--time-column", default="t_ms", show_default=True, help="Time (ms).")
+@click.option("--pitch-column", default="body_pitch_deg", show_default=True,
+              help="Body pitch (deg).")
+@click.option("--wing-column", default=None,
+              help="Wing quantity Φ (deg) [default: phi_front_deg, stroke_amplitude_deg or "
+                   "left_amplitude_deg, the first present].")
+@click.option("--controller", default=None,
+              help="Rows of this flight only (the 'controller' column of hullrec simulate).")
+@click.option("--delay-ms", type=click.FloatRange(min=0), default=0.0, show_default=True,
+              help="Controller delay ΔT to assume (the paper: 0).")
+@click.option("--window-ms", type=click.FloatRange(min=0), default=20.0, show_default=True,
+              help="Savitzky–Golay window for θ̇ and θ̈ (0: plain differences).")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), default=None,
+              help="Also write the fit as JSON.")
+@click.option("--figure", type=click.Path(dir_okay=False), default=None,
+              help="Draw Φ against Δθ, θ̇ and θ̈ with the PI prediction (PNG).")
+@user_errors
+def fit_sinusoid_command(table, time_column, pitch_column, wing_column, controller, delay_ms,
+                         window_ms, output, figure):
+    """Tethered fly under an imposed pitch oscillation: fit Φ = K_p θ̇ + K_i Δθ + Φ_mean,
+    and test an added acceleration term (PID)."""
+    import json
+
+    from calibration.io import atomic_write_text
+
+    from .analysis.files import sinusoid_file
+
+    fit, data = sinusoid_file(table, time_column=time_column, pitch_column=pitch_column,
+                              wing_column=wing_column, controller=controller,
+                              delay_ms=delay_ms, window_ms=window_ms)
+    r = fit.r2_single
+    click.echo(f"{fit.n} rows of {data['wing_column']}, ΔT {fit.delay_ms:g} ms: PI K_i "
+               f"{fit.K_i:.3f}, K_p {fit.K_p_ms:.2f} ms, Φ_mean {fit.phi_mean_deg:.2f}°, "
+               f"R² {fit.r2:.3f}, RMS {fit.rms_deg:.2f}°")
+    click.echo(f"straight line alone: R² {r['deflection']:.3f} against Δθ, {r['rate']:.3f} "
+               f"against θ̇, {r['acceleration']:.3f} against θ̈")
+    if fit.pid_identifiable:
+        click.echo(f"PID: K_i {fit.K_i_pid:.3f}, K_p {fit.K_p_ms_pid:.2f} ms, K_d "
+                   f"{fit.K_d_ms2:.3g} ms²")
+    click.echo(fit.verdict)
+    if output:
+        record = {"table": str(table), "wing_column": data["wing_column"], **fit.to_dict()}
+        atomic_write_text(output, json.dumps(_finite(record), indent=2) + "\n")
+        click.echo(f"wrote {output}")
+    if figure:
+        from pathlib import Path
+
+        from .report import write_sinusoid_figure
+
+        click.echo(f"wrote {write_sinusoid_figure(data, fit.to_dict(), figure, Path(table).name)}")
 
 
 @cli.command()
