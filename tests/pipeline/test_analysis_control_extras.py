@@ -395,3 +395,54 @@ def test_reports_carry_the_new_analyses(movie_out):
     assert table.loc[0, "best_model_aic"] == "pi"
     assert table.loc[0, "stroke_share_pct"] == pytest.approx(100, abs=1)
     assert table.loc[2, "peak_acceleration_rad_s2"] < 0
+
+
+# --- across simulated flights (slow: each flight's dynamics take about 2 s) ----------------
+
+def _flight(controller, accel, phase_deg, frames=440, pre_ms=10.0, fps=8000.0):
+    """Exact kinematics table (and onset frame) of a simulated pitch perturbation."""
+    from hullrec.angles import body_angles, body_rotation
+    from pipeline.sim.scenarios import SCENARIOS, flight_config, flight_states
+    from pipeline.tables import kinematics_table
+
+    sc = replace(SCENARIOS["pitch-up"], pre_ms=pre_ms)
+    cfg = flight_config(sc, fps=fps, frames=frames, controller=controller)
+    cfg = replace(cfg, stroke=replace(cfg.stroke, phase_deg=phase_deg),
+                  pulse=replace(cfg.pulse, accel_rad_s2=accel))
+    r = dyn.simulate(cfg)
+    onset = round(pre_ms * 1e-3 * fps)
+    idx = np.arange(frames)
+    st = flight_states(r, (idx - onset) / fps, sc, np.zeros(3))
+    body = np.column_stack(body_angles(body_rotation(*st.body.T)))
+    return kinematics_table(idx, fps, onset, st.position, body, st.left, st.right,
+                            {"body_pitch_continuous_deg": np.degrees(st.body[:, 1])}), onset
+
+
+@pytest.mark.slow
+def test_fig5a_across_simulated_flights_follows_the_model(rng):
+    rows = []
+    for k, accel in enumerate([7e3, -6e3, 4e3, -9e3, 9e3, -3.5e3]):
+        table, onset = _flight(dyn.Controller("pi", 0.3, 7.0, 6.0), accel,
+                               float(rng.uniform(0, 360)))
+        _, s = analyze_table(table, 8000.0, onset)
+        p = s["peak_acceleration"]
+        rows.append({"movie": str(k), "peak_acceleration_rad_s2": p["pitch_acceleration_rad_s2"],
+                     "peak_delta_phi_front_deg": p["delta_phi_front_deg"],
+                     "peak_delta_phi_back_deg": p["delta_phi_back_deg"]})
+        assert s["controller_models"]["best_bic"] == "pi"
+        assert s["attribution"]["combinations"][1]["share_pct"] == pytest.approx(100, abs=1)
+    st = fig5_statistics(pd.DataFrame(rows))
+    assert st["front"]["r2"] > 0.95
+    # the body-still model's slope, within 20 % (the body moves in the flights)
+    assert st["front"]["slope"] == pytest.approx(st["model_slope_front"], rel=0.2)
+
+
+@pytest.mark.slow
+def test_model_comparison_of_simulated_p_and_wingbeat_flies():
+    table, onset = _flight(dyn.Controller("p", 0.3, 7.0, 6.0), 7e3, 37.0)
+    m = analyze_table(table, 8000.0, onset)[1]["controller_models"]
+    assert m["best_bic"] == "p" and m["preferred_reading"] == "continuous"
+    table, onset = _flight(dyn.Controller("pi", 0.3, 7.0, 6.0, "wingbeat"), 7e3, 37.0)
+    m = analyze_table(table, 8000.0, onset)[1]["controller_models"]
+    assert m["best_bic"] == "pi" and m["preferred_reading"] in ("wingbeat", "either")
+    assert m["models"]["pi_wingbeat"]["lag_beats"] == 1
