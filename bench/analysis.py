@@ -15,6 +15,7 @@ Only the flight dynamics are simulated (no rendering): each flight's exact 12-DO
 are analysed as a tracker's table would be.
 
     python bench/analysis.py [--sample-out out/pitch-up] [--flights 8] [--seed 3]
+                             [--experiment-out DIR]
 """
 
 from __future__ import annotations
@@ -32,8 +33,8 @@ from hullrec.angles import body_angles, body_rotation
 from pipeline.analysis import analyze_table
 from pipeline.analysis.files import attribute_path
 from pipeline.analysis.sinusoid import fit_sinusoid
-from pipeline.analysis.summary import attribute_table
-from pipeline.report import fig5_statistics
+from pipeline.analysis.summary import attribute_table, write_analysis
+from pipeline.report import fig5_statistics, write_experiment_report
 from pipeline.sim import dynamics as dyn
 from pipeline.sim.scenarios import SCENARIOS, flight_config, flight_states
 from pipeline.tables import kinematics_table
@@ -122,7 +123,7 @@ def models() -> None:
               f"{pi['K_i']:.2f}, K_p {pi['K_p_ms']:.2f} ms, ΔT {pi['delta_T_ms']:.2f} ms")
 
 
-def fig5(n: int, rng) -> None:
+def fig5(n: int, rng, out: Path | None = None) -> None:
     print(f"4. Fig. 5a-b over {n} simulated PI flights (pulses of ±3-9e3 rad/s², random "
           "stroke phase)")
     rows = []
@@ -132,7 +133,12 @@ def fig5(n: int, rng) -> None:
         accel = sign * rng.uniform(3e3, 9e3)
         table, onset = flight_kinematics(dyn.Controller("pi", 0.3, 7.0, 6.0), accel,
                                          phase_deg=float(rng.uniform(0, 360)))
-        _, s = analyze_table(table, FPS, onset)
+        wb, s = analyze_table(table, FPS, onset)
+        if out is not None:  # a movie's outputs, for the experiment summary
+            d = out / f"flight{k:02d}"
+            d.mkdir(parents=True, exist_ok=True)
+            (d / "kinematics.csv").write_text(table.to_csv(index=False, float_format="%.8g"))
+            write_analysis(d, wb, {"kinematics": str(d / "kinematics.csv"), **s})
         p = s["peak_acceleration"]
         rows.append({"movie": str(k), "peak_acceleration_rad_s2":
                      p["pitch_acceleration_rad_s2"],
@@ -158,12 +164,15 @@ def main() -> None:
                     help="the sample's reconstruction (OUT/pitch-up from hullrec process)")
     ap.add_argument("--flights", type=int, default=8)
     ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--experiment-out", type=Path, default=None,
+                    help="write the Fig. 5 flights' outputs here and draw their experiment "
+                         "summary (with the sample's reconstruction when --sample-out is given)")
     args = ap.parse_args()
     rng = np.random.default_rng(args.seed)
     attribution(args.sample_out)
     tethered(rng)
     models()
-    fig5(args.flights, rng)
+    fig5(args.flights, rng, args.experiment_out)
     if args.sample_out is not None:
         s = json.loads((args.sample_out / "summary.json").read_text())
         m = s["controller_models"]
@@ -172,6 +181,14 @@ def main() -> None:
               f"acceleration {s['peak_acceleration']['pitch_acceleration_rad_s2']:.0f} rad/s² "
               f"at Δφ_front {s['peak_acceleration']['delta_phi_front_deg']:.1f}°, Δφ_back "
               f"{s['peak_acceleration']['delta_phi_back_deg']:.1f}°")
+    if args.experiment_out is not None:
+        if args.sample_out is not None:
+            import shutil
+
+            shutil.copytree(args.sample_out, args.experiment_out / args.sample_out.name,
+                            dirs_exist_ok=True)
+        csv, png = write_experiment_report(args.experiment_out)
+        print(f"wrote {csv}, {png} and experiment_summary.json")
 
 
 if __name__ == "__main__":
