@@ -23,8 +23,8 @@ What the fit can and cannot tell:
 - **The delay** cannot be fitted from a single sine either (the response has two numbers, an
   amplitude and a phase, for three unknowns). A true delay ΔT fitted as 0 reads as
   ``K_p − K_i ΔT`` for the proportional gain (and ``K_i + K_p ΔT ω²``, nearly ``K_i``), and under
-  a two-frequency forcing as a spurious acceleration term ``K_d ≈ −K_p ΔT``; give the delay when
-  it is known.
+  a two-frequency forcing as a spurious acceleration term ``K_d ≈ −K_p ΔT + K_i ΔT²/2``; give
+  the delay when it is known.
 
 R² values: of the PI prediction against Φ, and, for comparison, of the best straight line of Φ
 against each of Δθ, θ̇ and θ̈ alone (the paper's Φ against θ̇ alone: 0.556).
