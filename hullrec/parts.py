@@ -27,11 +27,13 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from scipy import ndimage
+from scipy.spatial import cKDTree
 
 from .carve import Hull
 from .segment import pin_pixels
 
-__all__ = ["FrameParts", "WingPart", "measure_parts", "silhouette_axis", "silhouette_pin"]
+__all__ = ["FrameParts", "WingPart", "measure_parts", "silhouette_axis", "silhouette_pin",
+           "symmetry_normal"]
 
 NAN3 = np.full(3, np.nan)
 
@@ -79,6 +81,13 @@ class FrameParts:
     pin_found : bool
     body_count, pin_count : int
     a, b : WingPart
+    symmetry_normal : numpy.ndarray, shape (3,)
+        Normal of the plane through the long axis about which the wing voxels are most
+        nearly mirror images (:func:`symmetry_normal`); NaN without both wings.
+    axis_vote, dorsal_vote : float
+        Once the hinges are known (:meth:`hullrec.reconstruct.FrameReconstructor.orient`):
+        how much farther (mm) the wings' lines pass from the hinges with the axis, or the
+        dorsal side, reversed; positive when this reading is the better. NaN: no vote.
     """
 
     centroid: np.ndarray
@@ -90,6 +99,9 @@ class FrameParts:
     pin_count: int
     a: WingPart
     b: WingPart
+    symmetry_normal: np.ndarray = field(default_factory=lambda: NAN3.copy())
+    axis_vote: float = float("nan")
+    dorsal_vote: float = float("nan")
 
     @classmethod
     def missing(cls) -> FrameParts:
@@ -278,8 +290,55 @@ def silhouette_pin(projections: np.ndarray, silhouettes, *, margin_px: int = 3,
     return np.linalg.svd(np.array(rows))[2][-1]
 
 
+def symmetry_normal(points: np.ndarray, axis: np.ndarray, *, max_points: int = 600,
+                    cap_mm: float = 0.3) -> np.ndarray:
+    """Normal of the plane through ``axis`` about which ``points`` are most nearly symmetric.
+
+    A fly is bilaterally symmetric: its two wings are (nearly) mirror images through the
+    sagittal plane, whatever the fly's shape, planform or pin. Each candidate plane (through
+    the origin, containing the axis) reflects the points, and its cost is the mean distance
+    of the reflected points to the nearest original point (capped at ``cap_mm``, so that an
+    unmatched part counts the same wherever it is); 5° steps over 180°, then 0.5° steps
+    around the best.
+
+    Parameters
+    ----------
+    points : numpy.ndarray, shape (n, 3)
+        Wing voxel centres relative to the body centroid (mm).
+    axis : numpy.ndarray, shape (3,)
+        Unit long axis.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        Unit normal (sign arbitrary); NaN for fewer than 10 points.
+    """
+    if len(points) < 10 or not np.isfinite(axis).all():
+        return NAN3.copy()
+    e1 = np.cross(axis, [0.0, 0.0, 1.0])
+    if np.linalg.norm(e1) < 0.1:
+        e1 = np.cross(axis, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    tree = cKDTree(points)
+    sub = points[:: max(1, len(points) // max_points)]
+
+    def cost(psi: np.ndarray) -> np.ndarray:
+        n = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2        # (k, 3)
+        mirrored = sub[None] - 2 * (sub @ n.T).T[:, :, None] * n[:, None]  # (k, m, 3)
+        d, _ = tree.query(mirrored.reshape(-1, 3), distance_upper_bound=cap_mm)
+        return np.minimum(d, cap_mm).reshape(len(psi), -1).mean(axis=1)
+
+    coarse = np.radians(np.arange(0.0, 180.0, 5.0))
+    best = coarse[int(np.argmin(cost(coarse)))]
+    fine = best + np.radians(np.arange(-5.0, 5.25, 0.5))
+    psi = fine[int(np.argmin(cost(fine)))]
+    return np.cos(psi) * e1 + np.sin(psi) * e2
+
+
 def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
-                  pin_direction: np.ndarray | None = None, near_voxels: int = 2,
+                  pin_direction: np.ndarray | None = None, use_pin: bool = True,
+                  near_voxels: int = 2,
                   min_body_voxels: int = 50,
                   min_pin_voxels: int = 12, min_wing_voxels: int = 30,
                   tip_fraction: float = 0.03, keep_points: bool = False,
@@ -295,6 +354,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     pin_direction : numpy.ndarray, shape (3,), optional
         The pin's direction measured otherwise (:func:`silhouette_pin`); default the direction
         from the body centroid to the pin voxels. The pin voxels still give its dorsal sign.
+    use_pin : bool
+        Take the roll from the pin when one is found (False when the movie's "pin" turned out
+        not to lie in the plane of symmetry: a leg, a tether).
     near_voxels : int
         Voxels within this distance of the body (or pin) belong to neither wing.
     min_body_voxels, min_pin_voxels, min_wing_voxels : int
@@ -336,8 +398,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     wpts = hull.points[wing_sel]
     d = wpts - centroid
     d_perp = d - np.outer(d @ axis, axis)
+    sym = symmetry_normal(d, axis) if len(wpts) >= 2 * min_wing_voxels else NAN3.copy()
 
-    if pin_found:
+    if pin_found and use_pin:
         p = pin_pts.mean(0) - centroid
         dorsal = _unit(p - np.dot(p, axis) * axis)
         if pin_direction is not None and np.isfinite(pin_direction).all():
@@ -346,6 +409,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
                 e = _unit(e)
                 dorsal = e if np.dot(e, dorsal) > 0 else -e
         normal = _unit(np.cross(dorsal, axis))
+    elif np.isfinite(sym).all():
+        normal = sym
+        dorsal = _unit(np.cross(axis, normal))
     elif len(wpts) >= 2 * min_wing_voxels:
         # the wings spread to both sides: lateral = principal direction across the axis
         _, v2 = np.linalg.eigh(d_perp.T @ d_perp)
@@ -354,6 +420,7 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     else:
         return FrameParts(centroid, axis, NAN3, NAN3, False, len(bpts), 0,
                           WingPart.missing(len(wpts)), WingPart.missing(0))
+
     def split(normal):
         side = d @ normal
         return [_wing(wpts[sel], centroid, tip_fraction=tip_fraction,
@@ -361,19 +428,11 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
                       hull_chord=hull_chord) for sel in (side > 0, side <= 0)]
 
     parts = split(normal)
-    if not pin_found:
-        # Without a pin the hinges set the roll: they are mirror images through the sagittal
-        # plane, so the line between the wing roots (nearest the hinges) is across it.
-        if all(np.isfinite(w.root).all() for w in parts):
-            across = parts[0].root - parts[1].root
-            across -= np.dot(across, axis) * axis
-            if np.linalg.norm(across) > 0:
-                normal = _unit(across)
-                dorsal = _unit(np.cross(axis, normal))
-                parts = split(normal)
-        # hinges are dorsal: the wing roots decide the dorsal sign
+    if not (pin_found and use_pin):
+        # hinges are dorsal: the wing roots decide the dorsal sign (over time, the movie's
+        # frames vote together: hullrec.track)
         roots = [w.root for w in parts if np.isfinite(w.root).all()]
         if roots and np.mean([np.dot(r - centroid, dorsal) for r in roots]) < 0:
             dorsal = -dorsal
-    return FrameParts(centroid, axis, normal, dorsal, pin_found, len(bpts), len(pin_pts),
-                      parts[0], parts[1])
+    return FrameParts(centroid, axis, normal, dorsal, pin_found and use_pin, len(bpts),
+                      len(pin_pts), parts[0], parts[1], symmetry_normal=sym)

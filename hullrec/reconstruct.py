@@ -34,10 +34,14 @@ __all__ = [
     "FrameReconstructor",
     "FrameResult",
     "body_rotation_of",
+    "check_pin",
     "fit_hinges",
     "fit_reconstructor",
+    "flip_parts",
+    "folded_lines",
     "locate_fly",
     "orient_axis",
+    "orient_frames",
     "wing_side",
 ]
 
@@ -117,6 +121,11 @@ class FrameReconstructor:
     hinges : dict of str to numpy.ndarray, optional
         Wing hinges in body coordinates (mm from the body centroid); with them each wing's
         rotation is fitted to the silhouettes.
+    use_pin : bool
+        Take the roll from the pin (:func:`hullrec.parts.measure_parts`); False when the
+        movie's thin dark part is not in the fly's plane of symmetry (no pin: a leg).
+    pin_check : dict, optional
+        What decided ``use_pin`` (:func:`check_pin`).
     """
 
     projections: np.ndarray
@@ -125,6 +134,8 @@ class FrameReconstructor:
     config: ReconstructionConfig
     names: tuple[str, ...]
     hinges: dict | None = None
+    use_pin: bool = True
+    pin_check: dict | None = None
 
     def silhouettes(self, frames, centre) -> list[Silhouettes]:
         cfg = self.config
@@ -164,23 +175,51 @@ class FrameReconstructor:
             return FrameResult(FrameParts.missing(), "edge", centre)
         sil = self.silhouettes(frames, centre)
         cfg = self.config
-        full, dark, body = ([s.full for s in sil], [s.dark for s in sil],
-                            [s.body for s in sil])
+        full, dark, body = ([s.carving("full") for s in sil], [s.carving("dark") for s in sil],
+                            [s.carving("body") for s in sil])
         hull = carve(self.projections, full, centre=centre, half_size_mm=cfg.cube_half_mm,
                      voxel_mm=cfg.voxel_mm, levels=cfg.levels, dark=dark, body=body)
+        full, dark = [s.full for s in sil], [s.dark for s in sil]
         axis = silhouette_axis(self.projections, sil)
         pin = silhouette_pin(self.projections, sil,
                              margin_px=max(1, max(s.open_px for s in self.segmenters) // 2))
-        parts = measure_parts(hull, axis=axis, pin_direction=pin, near_voxels=cfg.near_voxels,
+        parts = measure_parts(hull, axis=axis, pin_direction=pin, use_pin=self.use_pin,
+                              near_voxels=cfg.near_voxels,
                               tip_fraction=cfg.tip_fraction, keep_points=keep_points,
                               hull_chord=self.hinges is None)
         if not np.isfinite(parts.centroid).all():
             return FrameResult(parts, "no-body", centre, hull if keep_hull else None)
         parts = replace(parts, axis=orient_axis(parts, prev_axis))
         if self.hinges is not None:
+            parts = self.orient(parts, keep_axis=prev_axis is not None)
             parts = self.fit_wings(parts, full, dark)
         return FrameResult(parts, "ok", centre, hull if keep_hull else None,
                            sil if keep_silhouettes else None)
+
+    def orient(self, parts: FrameParts, *, keep_axis: bool = False,
+               margin_mm: float = 0.15) -> FrameParts:
+        """Read the frame's axis and dorsal side so that its wings meet the movie's hinges.
+
+        The four readings (:data:`_FLIPS`) are scored by the distance of the wings' lines to
+        the hinges; the best is taken, except that with ``keep_axis`` (the axis signed by
+        continuity with the previous frame) the axis is reversed only when that is better
+        by ``margin_mm``. The margins are kept as votes for the movie-wide decision
+        (:func:`hullrec.track.track`).
+        """
+        lines = folded_lines(parts)
+        if not lines:
+            return parts
+        h = 0.5 * (np.asarray(self.hinges["left"]) + np.asarray(self.hinges["right"])
+                   * [1.0, -1.0, 1.0])
+        cost = _line_distance(h, lines)
+        vote_x = float(min(cost[1], cost[3]) - min(cost[0], cost[2]))
+        vote_z = float(min(cost[2], cost[3]) - min(cost[0], cost[1]))
+        k = int(np.argmin(cost))
+        sx, sz = _FLIPS[k]
+        if keep_axis and sx < 0 and vote_x > -margin_mm:
+            sx, sz = 1, (1 if cost[0] <= cost[2] else -1)
+        out = flip_parts(parts, sx, sz)
+        return replace(out, axis_vote=sx * vote_x, dorsal_vote=sz * vote_z)
 
     def fit_wings(self, parts: FrameParts, full, dark) -> FrameParts:
         """Fit each wing's rotation about its span (hinge → hull tip) to the silhouettes.
@@ -253,6 +292,96 @@ def wing_side(parts: FrameParts, key: str, rot: np.ndarray) -> str | None:
     return "left" if (key == "a") == a_left else "right"
 
 
+#: The four readings of a frame's axis and dorsal side: (sign of x_b, sign of z_b).
+_FLIPS = ((1, 1), (-1, 1), (1, -1), (-1, -1))
+
+
+def folded_lines(parts: FrameParts) -> list[tuple[np.ndarray, np.ndarray]]:
+    """The wings' lines (hull tip, principal axis) in body coordinates, right wing mirrored.
+
+    Both wings then share one hinge, the left one: the fly is bilaterally symmetric. Under
+    another reading of the frame (axis or dorsal side reversed, :data:`_FLIPS`) these
+    coordinates change by ``(sx, 1, sz)`` only, whichever wing is which.
+    """
+    rot = body_rotation_of(parts)
+    if not np.isfinite(rot).all():
+        return []
+    out = []
+    for key in ("a", "b"):
+        w = getattr(parts, key)
+        side = wing_side(parts, key, rot)
+        if side is None or not (np.isfinite(w.tip).all() and np.isfinite(w.axis).all()):
+            continue
+        mirror = np.array([1.0, 1.0 if side == "left" else -1.0, 1.0])
+        out.append((mirror * (rot.T @ (w.tip - parts.centroid)), mirror * (rot.T @ w.axis)))
+    return out
+
+
+def _line_distance(h: np.ndarray, lines, cap_mm: float = 0.6) -> np.ndarray:
+    """Summed distance (capped) of point ``h`` under each reading of :data:`_FLIPS` to the
+    folded lines, shape (4,)."""
+    cost = np.zeros(len(_FLIPS))
+    for tip, d in lines:
+        for k, (sx, sz) in enumerate(_FLIPS):
+            r = np.array([sx, 1.0, sz]) * h - tip
+            cost[k] += min(float(np.linalg.norm(r - np.dot(r, d) * d)), cap_mm)
+    return cost
+
+
+def flip_parts(parts: FrameParts, sx: int, sz: int) -> FrameParts:
+    """The frame read with its axis (``sx = -1``) or dorsal side (``sz = -1``) reversed."""
+    return replace(parts, axis=sx * parts.axis, dorsal=sz * parts.dorsal)
+
+
+def orient_frames(parts: Sequence[FrameParts], iterations: int = 8):
+    """One reading per sampled frame such that the wings meet at one body-fixed hinge pair.
+
+    Wing hinges are fixed in the body, anterior of the body centroid and dorsal of it (on
+    the thorax). Per frame the axis and the dorsal side are each ambiguous; the readings
+    (:data:`_FLIPS`) are chosen jointly with the hinge: the hinge nearest to all wing lines
+    (:func:`hullrec.track.fit_hinge`), then each frame's reading nearest to that hinge, in
+    turn. Of the four mirror-image solutions the one with the hinge anterior and dorsal is
+    taken.
+
+    Returns
+    -------
+    flips : list of (int, int)
+        The reading of each frame.
+    hinge : numpy.ndarray, shape (3,)
+        The left hinge (body coordinates, mm); NaN if too few wings were seen.
+    agreement : float
+        Share of the frames whose own best reading is the chosen one.
+    """
+    lines = [folded_lines(p) for p in parts]
+    flips = [(1, 1)] * len(parts)
+    h = np.full(3, np.nan)
+    for _ in range(iterations):
+        tips, dirs = [], []
+        for ls, (sx, sz) in zip(lines, flips, strict=True):
+            m = np.array([sx, 1.0, sz])
+            tips += [m * t for t, _ in ls]
+            dirs += [m * d for _, d in ls]
+        if len(tips) < 3:
+            return flips, np.full(3, np.nan), float("nan")
+        h = fit_hinge(np.array(tips), np.array(dirs))
+        if not np.isfinite(h).all():
+            return flips, h, float("nan")
+        new = [_FLIPS[int(np.argmin(_line_distance(h, ls)))] if ls else f
+               for ls, f in zip(lines, flips, strict=True)]
+        if new == flips:
+            break
+        flips = new
+    # the mirror images of the solution: take the hinge anterior and dorsal
+    gx, gz = (1 if h[0] >= 0 else -1), (1 if h[2] >= 0 else -1)
+    flips = [(sx * gx, sz * gz) for sx, sz in flips]
+    h = h * [gx, 1, gz]
+    seen = [ls for ls in lines if ls]
+    agree = float(np.mean([_FLIPS[int(np.argmin(_line_distance(h, ls)))] == f
+                           for ls, f in zip(lines, flips, strict=True) if ls])) if seen \
+        else float("nan")
+    return flips, h, agree
+
+
 def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray:
     """Hinge (body coordinates) that maximises ``score``: coordinate search, then a quadratic.
 
@@ -290,10 +419,14 @@ def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray
 def fit_hinges(recon: FrameReconstructor, samples: list) -> dict:
     """Wing hinges in body coordinates from sampled frame sets.
 
-    First the point nearest to all the hull's span lines (tip along the wing's axis), then a
-    coordinate search that maximises how well the wing model, turned about the span from that
+    First each frame's reading of head and tail and of the dorsal side, and the point nearest
+    to all the hull's span lines (tip along the wing's axis), jointly (:func:`orient_frames`);
+    then a coordinate search that maximises how well the wing model, turned about the span from that
     hinge to the hull tip, fits the silhouettes (:func:`hullrec.wingfit.fit_chord`).
     """
+    flips, _h, _agree = orient_frames([r.parts for r in samples])
+    samples = [replace(r, parts=flip_parts(r.parts, *f)) for r, f in zip(samples, flips,
+                                                                         strict=True)]
     per_side = {"left": [], "right": []}
     for r in samples:
         p = r.parts
@@ -381,8 +514,47 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
             for s, k in zip(segs, px_per_mm, strict=True)]
     recon = FrameReconstructor(projections=p, R_up=r_up, segmenters=tuple(segs), config=cfg,
                                names=calibration.names)
+    frame_sets = [[stacks[c][i] for c in range(len(segs))] for i in range(len(idx))]
+    first = [recon(fs) for fs in frame_sets]
+    check = check_pin([r.parts for r in first if r.status == "ok"])
+    recon = replace(recon, use_pin=check["used"], pin_check=check)
     step = max(1, len(idx) // cfg.hinge_frames)
-    samples = [recon([stacks[c][i] for c in range(len(segs))], keep_silhouettes=True)
-               for i in range(0, len(idx), step)]
+    samples = [recon(frame_sets[i], keep_silhouettes=True) for i in range(0, len(idx), step)]
     samples = [r for r in samples if r.status == "ok"]
     return replace(recon, hinges=fit_hinges(recon, samples))
+
+
+def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
+              min_share: float = 0.25) -> dict:
+    """Whether the thin dark part taken for the pin is one: it must lie in the plane of
+    symmetry of the wings.
+
+    A pin stands in the sagittal plane; a leg (of a fly without a pin) or a tether does not.
+    The roll from the pin is used when the pin is found in at least ``min_share`` of the
+    sampled frames and its plane is within ``max_angle_deg`` (median) of the wings' plane of
+    symmetry (:func:`hullrec.parts.symmetry_normal`).
+
+    Returns
+    -------
+    dict
+        ``used`` (bool), ``found_share`` (of the frames), ``angle_deg`` (median, or None),
+        ``reason``.
+    """
+    found = [p for p in parts if p.pin_found]
+    share = len(found) / max(len(parts), 1)
+    angles = [np.degrees(np.arccos(min(1.0, abs(float(np.dot(p.sag_normal,
+                                                                  p.symmetry_normal))))))
+              for p in found if np.isfinite(p.symmetry_normal).all()
+              and np.isfinite(p.sag_normal).all()]
+    angle = float(np.median(angles)) if angles else None
+    if share < min_share:
+        used, why = False, f"a pin in {100 * share:.0f} % of the sampled frames only"
+    elif angle is None:
+        used, why = True, "the pin, found in most frames (no plane of symmetry to check it)"
+    elif angle > max_angle_deg:
+        used, why = False, (f"the thin dark part lies {angle:.0f}° out of the plane of "
+                            "symmetry: not a pin (the roll comes from the wings' symmetry)")
+    else:
+        used, why = True, f"the pin, {angle:.1f}° from the plane of symmetry"
+    return {"used": used, "found_share": round(share, 3),
+            "angle_deg": None if angle is None else round(angle, 2), "reason": why}

@@ -30,6 +30,7 @@ __all__ = [
     "BackgroundError",
     "Segmenter",
     "Silhouettes",
+    "dark_background",
     "estimate_background",
     "fit_segmenter",
     "pin_pixels",
@@ -78,15 +79,35 @@ def estimate_background(frames: np.ndarray, percentile: float = 90.0) -> np.ndar
         closed = np.maximum(cv2.resize(closed, (w, h), interpolation=cv2.INTER_LINEAR), bright)
     dark_always = (bright < 0.85 * closed).astype(np.uint8)
     if dark_always.any():
-        # Only fill where the fly also moved (dust and fixed specks stay in the background).
+        # Fill only what the fly may be: as dark as its body (measured where it moved),
+        # next to where it moved, and clear of the image border (the fly touching a border
+        # is not measured anyway). Static clutter stays in the background: faint dust and
+        # scratches, and a tether or the dark rim of the field, which reach the border.
         low = np.percentile(frames, 100 - percentile, axis=0).astype(np.float32)
-        moving = ((low < 0.85 * closed) & ~dark_always.astype(bool)).astype(np.uint8)
-        near = cv2.dilate(moving, _disk(5))
-        _n, labels = cv2.connectedComponents(dark_always, connectivity=8)
-        touched = np.unique(labels[(near > 0) & (labels > 0)])
-        fill = np.isin(labels, touched)
-        bright = np.where(fill, closed, bright).astype(np.float32)
+        # the fly was here at times: clearly darker in some frames than in others (beyond the
+        # noise, which dominates where the background itself is nearly black)
+        moving = (low < 0.85 * bright) & (bright - low > 8 * _temporal_noise(frames))
+        if moving.any():
+            body_level = float(np.percentile(1 - low[moving] / closed[moving], 90))
+            near = cv2.dilate(moving.astype(np.uint8), _disk(5)) > 0
+            n, labels = cv2.connectedComponents(dark_always, connectivity=8)
+            count = np.maximum(np.bincount(labels.ravel(), minlength=n), 1)
+            mean = np.bincount(labels.ravel(), (1 - bright / closed).ravel(), n) / count
+            fill = np.zeros(n, bool)
+            fill[np.unique(labels[near & (labels > 0)])] = True
+            border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0],
+                                               labels[:, -1]]))
+            fill[border] = False
+            fill &= mean >= 0.5 * body_level
+            fill[0] = False
+            bright = np.where(fill[labels], closed, bright).astype(np.float32)
     return bright
+
+
+def _temporal_noise(frames: np.ndarray) -> float:
+    """Robust SD (DN) of the sensor noise, from differences of successive sampled frames."""
+    d = np.diff(np.asarray(frames[:, ::3, ::3], np.float32), axis=0).ravel()
+    return max(1.4826 * float(np.median(np.abs(d))) / np.sqrt(2), 0.3)
 
 
 @dataclass(frozen=True, eq=False)
@@ -103,6 +124,10 @@ class Segmenter:
         background.
     open_px : int
         Diameter of the disk that opens the dark silhouette into the body silhouette.
+    unknown : numpy.ndarray, shape (H, W), uint8, optional
+        Pixels whose background is too dark to see the fly against (a tether, the dark rim of
+        the field, dirt): never part of a silhouette, and no evidence against the fly either
+        (:meth:`Silhouettes.carving`).
     """
 
     background: np.ndarray
@@ -112,14 +137,20 @@ class Segmenter:
     body_contrast: float
     noise: float
     open_px: int
+    unknown: np.ndarray | None = None
     _full: np.ndarray = None
     _dark: np.ndarray = None
     _gain_idx: np.ndarray = None
 
     def __post_init__(self):
         b = self.background.astype(np.float32)
-        object.__setattr__(self, "_full", b * np.float32(1 - self.full_contrast))
-        object.__setattr__(self, "_dark", b * np.float32(1 - self.dark_contrast))
+        full = b * np.float32(1 - self.full_contrast)
+        dark = b * np.float32(1 - self.dark_contrast)
+        if self.unknown is not None and self.unknown.any():
+            full[self.unknown > 0] = -1.0  # no intensity is below: never fly
+            dark[self.unknown > 0] = -1.0
+        object.__setattr__(self, "_full", full)
+        object.__setattr__(self, "_dark", dark)
         h, w = b.shape
         step = max(1, min(h, w) // 64)
         object.__setattr__(self, "_gain_idx", (slice(step // 2, None, step),) * 2)
@@ -137,7 +168,9 @@ class Segmenter:
     def to_dict(self) -> dict:
         return {"full_contrast": self.full_contrast, "dark_contrast": self.dark_contrast,
                 "wing_contrast": self.wing_contrast, "body_contrast": self.body_contrast,
-                "noise": self.noise, "open_px": self.open_px}
+                "noise": self.noise, "open_px": self.open_px,
+                "unknown_fraction": 0.0 if self.unknown is None
+                else float(np.mean(self.unknown > 0))}
 
 
 def fit_segmenter(frames: np.ndarray, background: np.ndarray, *, open_px: int,
@@ -167,10 +200,13 @@ def fit_segmenter(frames: np.ndarray, background: np.ndarray, *, open_px: int,
     """
     frames = np.asarray(frames, dtype=np.float32)
     b = np.maximum(background.astype(np.float32), 1e-6)
+    unknown = dark_background(frames, b)
+    known = unknown == 0
     c = 1.0 - frames / b
     # gain per frame (flicker) before measuring the contrast
     c = 1.0 - (1.0 - c) / np.median((1.0 - c)[:, ::4, ::4], axis=(1, 2))[:, None, None]
-    sample = c[:, ::2, ::2].ravel()
+    c = np.where(known, c, 0.0)  # too dark to measure: taken as background
+    sample = c[:, ::2, ::2][:, known[::2, ::2]].ravel()
     med = float(np.median(sample))
     noise = float(1.4826 * np.median(np.abs(sample - med))) + 1e-4
     floor = max(min_snr * noise, 0.04)
@@ -189,7 +225,28 @@ def fit_segmenter(frames: np.ndarray, background: np.ndarray, *, open_px: int,
     dark = 0.5 * (overlap + body) if overlap < body - 2 * floor else 0.5 * (wing + body)
     dark = max(dark, full + floor)
     return Segmenter(background=b, full_contrast=full, dark_contrast=dark, wing_contrast=wing,
-                     body_contrast=body, noise=noise, open_px=int(open_px))
+                     body_contrast=body, noise=noise, open_px=int(open_px),
+                     unknown=unknown if unknown.any() else None)
+
+
+def dark_background(frames: np.ndarray, background: np.ndarray, *, min_snr: float = 20.0,
+                    grow_px: int = 2) -> np.ndarray:
+    """Pixels whose background is too dark to see a fly against (uint8 mask, 1 = unknown).
+
+    The sensor noise ``σ`` (DN) is measured from differences of successive frames (robust
+    SD); a pixel is unknown when its background is below ``min_snr · σ`` (then even a
+    clearly visible wing, 20 % darker, would be within 4 σ of the noise), grown by
+    ``grow_px`` for the blurred edges of dark objects.
+
+    Parameters
+    ----------
+    frames : numpy.ndarray, shape (K, H, W)
+    background : numpy.ndarray, shape (H, W)
+    """
+    dark = (background < min_snr * _temporal_noise(frames)).astype(np.uint8)
+    if dark.any() and grow_px > 0:
+        dark = cv2.dilate(dark, _disk(2 * grow_px + 1))
+    return dark
 
 
 @dataclass(frozen=True, eq=False)
@@ -200,7 +257,8 @@ class Silhouettes:
     wing); ``body``: the dark mask without thin parts (the pin, legs). ``roi`` ``(r0, r1, c0,
     c1)``: the window that was segmented (the masks are 0 outside it). ``pin``: pixel
     coordinates ``(k, 2)`` (x, y) of the largest thin dark part, once :func:`remove_legs` has
-    looked (empty when there is none; None when not looked for yet).
+    looked (empty when there is none; None when not looked for yet). ``unknown``: the
+    segmenter's unknown pixels (None when there are none).
     """
 
     full: np.ndarray
@@ -208,6 +266,13 @@ class Silhouettes:
     body: np.ndarray
     roi: tuple[int, int, int, int] | None = None
     pin: np.ndarray | None = None
+    unknown: np.ndarray | None = None
+
+    def carving(self, name: str) -> np.ndarray:
+        """The mask ``name`` for carving: unknown pixels (:attr:`Segmenter.unknown`) count as
+        fly, since they are no evidence that a voxel is empty."""
+        m = getattr(self, name)
+        return m if self.unknown is None else m | self.unknown
 
     def crop(self, name: str) -> tuple[np.ndarray, tuple[int, int]]:
         """The mask ``name`` inside the segmented window, and the window's (row, col) offset."""
@@ -252,7 +317,7 @@ def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
         z = np.zeros(frame.shape, np.uint8)
         z[r0:r1, c0:c1] = m
         out.append(z)
-    return Silhouettes(*out, roi=(r0, r1, c0, c1))
+    return Silhouettes(*out, roi=(r0, r1, c0, c1), unknown=seg.unknown)
 
 
 def thin_parts(sil: Silhouettes, margin_px: int):
@@ -313,7 +378,7 @@ def remove_legs(sil: Silhouettes, margin_px: int, min_px: int = 4) -> Silhouette
     h, w = leg.shape
     full[r0:r0 + h, c0:c0 + w] &= 1 - leg
     dark[r0:r0 + h, c0:c0 + w] &= 1 - leg
-    return Silhouettes(full, dark, sil.body, roi=sil.roi, pin=pin)
+    return Silhouettes(full, dark, sil.body, roi=sil.roi, pin=pin, unknown=sil.unknown)
 
 
 def _clean(mask: np.ndarray) -> np.ndarray:

@@ -5,8 +5,10 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
 1. **Head and tail**: the long axis is made continuous from frame to frame, then each run of
    frames takes the sign that puts the wing roots anterior of the body centroid (the hinges
    sit on the thorax, ahead of the centroid).
-2. **Body frame**: ``x_b`` the signed axis, ``z_b`` the dorsal direction (from the pin)
-   orthogonalised, ``y_b = z_b × x_b``; body angles by :func:`hullrec.angles.body_angles`.
+2. **Body frame**: ``x_b`` the signed axis, ``z_b`` the dorsal direction (from the pin, or
+   from the wings' plane of symmetry) orthogonalised, made continuous and each run signed
+   so that the wing roots are dorsal, ``y_b = z_b × x_b``; body angles by
+   :func:`hullrec.angles.body_angles`.
    The wing side on the ``+y_b`` side of the sagittal plane is the left wing, in every frame, so
    wing identity follows the body and cannot swap.
 3. **Hinges**: body-fixed points, one per wing, found for the whole movie as the point closest
@@ -69,6 +71,9 @@ class Kinematics:
         Median hinge-to-tip distance of each wing.
     filled : dict of str to int
         Frames filled by interpolation per part.
+    agreement : numpy.ndarray, shape (n, n_cams), optional
+        Self-check: each camera's agreement (Dice, 0..1) between its silhouette and the fitted
+        model projected back (:mod:`hullrec.selfcheck`); None until it has been run.
     """
 
     position: np.ndarray
@@ -81,6 +86,7 @@ class Kinematics:
     hinges: dict
     span_mm: dict
     filled: dict
+    agreement: np.ndarray | None = None
 
 
 def _stack(parts: Sequence[FrameParts], get) -> np.ndarray:
@@ -98,17 +104,30 @@ def _runs(valid: np.ndarray, max_gap: int) -> list[tuple[int, int]]:
     return list(zip(starts.tolist(), stops.tolist(), strict=True))
 
 
-def _orient_axes(axis: np.ndarray, vote: np.ndarray, max_gap: int) -> np.ndarray:
-    """Continuous axis signs, each run signed by the median of its votes."""
+def _orient_axes(axis: np.ndarray, vote: np.ndarray, max_gap: int, memory: int = 5,
+                 outlier_deg: float = 45.0) -> np.ndarray:
+    """Continuous axis signs, each run signed by the median of its votes.
+
+    Each frame takes the sign nearest to a reference, the mean of the last ``memory`` frames
+    that agreed with it within ``outlier_deg``: a frame far off (a wrong estimate) gets a
+    sign but does not become the reference, so one bad frame cannot turn the rest of a run.
+    """
     out = axis.copy()
     valid = np.isfinite(axis).all(1)
+    cos_out = np.cos(np.radians(outlier_deg))
     for a, b in _runs(valid, max_gap):
         idx = np.flatnonzero(valid[a:b]) + a
-        prev = None
+        recent: list[np.ndarray] = []
         for i in idx:
-            if prev is not None and np.dot(out[i], out[prev]) < 0:
-                out[i] = -out[i]
-            prev = i
+            if recent:
+                ref = np.mean(recent, axis=0)
+                ref /= max(np.linalg.norm(ref), 1e-12)
+                c = float(np.dot(out[i], ref))
+                if c < 0:
+                    out[i] = -out[i]
+                if abs(c) < cos_out:
+                    continue
+            recent = [*recent[-(memory - 1):], out[i]] if memory > 1 else [out[i]]
         v = vote[idx] * np.sign(np.sum(out[idx] * axis[idx], 1))
         v = v[np.isfinite(v)]
         if len(v) and np.median(v) < 0:
@@ -340,9 +359,21 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     with warnings.catch_warnings(), np.errstate(invalid="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)  # frames without wings
         vote = np.nanmean(np.sum(roots * axis[None], -1), axis=0) if n else np.zeros(0)
+    # where the hinges are known, the wings' lines meeting them vote instead
+    hinge_vote = np.array([p.axis_vote for p in parts], float)
+    vote = np.where(np.isfinite(hinge_vote), hinge_vote, vote)
     xb = _unit(_orient_axes(axis, vote, 3 * cfg.max_gap_frames))
-    # 2. body frame
+    # 2. body frame; the dorsal side is continuous too, each run signed by the wing roots
+    # (hinges are dorsal) and, where there is one, the pin
     zb = _unit(dorsal - np.sum(dorsal * xb, 1, keepdims=True) * xb)
+    pin = np.array([p.pin_found for p in parts], bool)
+    with warnings.catch_warnings(), np.errstate(invalid="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)
+        up = np.nanmean(np.sum(roots * zb[None], -1), axis=0) if n else np.zeros(0)
+    hinge_vote = np.array([p.dorsal_vote for p in parts], float)
+    up = np.where(np.isfinite(hinge_vote), hinge_vote, up)
+    up = np.where(pin, 1.0, up)  # the pin is on the dorsal side
+    zb = _orient_axes(zb, up, 3 * cfg.max_gap_frames)
     yb = np.cross(zb, xb)
     rot = np.stack([xb, yb, zb], axis=-1)
     body_ok = np.isfinite(rot).all((1, 2)) & np.isfinite(centroid).all(1)

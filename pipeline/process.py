@@ -22,16 +22,18 @@ import logging
 import os
 import shutil
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 from tqdm import tqdm
 
 from calibration.io import atomic_write_text
+from hullrec.angles import body_rotation
 from hullrec.config import ReconstructionConfig
 from hullrec.reconstruct import FrameReconstructor, fit_reconstructor
 from hullrec.segment import BackgroundError
+from hullrec.selfcheck import SUSPECT_SCORE, body_template, check_movie
 from hullrec.track import Kinematics, track
 
 from .errors import InputError
@@ -43,6 +45,9 @@ __all__ = ["ProcessResult", "draw_report", "input_key", "outputs_complete", "pro
 
 #: The file written last into a movie's outputs: without it the folder is not complete.
 MARKER = "reconstruction.json"
+
+#: Frames spread through the movie whose body voxels make the self-check's body template.
+TEMPLATE_FRAMES = 48
 
 log = logging.getLogger(__name__)
 
@@ -73,6 +78,9 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     """
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
+    n = movie.n_frames
+    template_frames = set(np.linspace(0, n - 1, min(n, TEMPLATE_FRAMES)).round().astype(int))
+    template_points = {}
     try:
         _, samples = movie.sample(cfg.background_frames)
         rec: FrameReconstructor = fit_reconstructor(movie.calibration, samples, cfg)
@@ -86,10 +94,13 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
                leave=False)
     prev = None
     for i in bar:
-        r = rec(movie.read(i), prev_axis=prev, keep_hull=hull_dir is not None)
+        r = rec(movie.read(i), prev_axis=prev,
+                keep_hull=hull_dir is not None or i in template_frames)
         prev = r.parts.axis if r.status == "ok" else None
         parts.append(r.parts)
         status.append(r.status)
+        if r.hull is not None and i in template_frames and r.status == "ok":
+            template_points[i] = r.hull.points[r.hull.body]
         if hull_dir is not None and r.hull is not None:
             _save_hull(hull_dir / f"{i:06d}.npz", r)
     bar.close()
@@ -99,7 +110,35 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
         raise InputError(f"{movie.path}: no fly found in any frame "
                          f"({', '.join(sorted(set(status)))})")
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges)
-    return kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1}
+    kin = self_check(kin, rec, movie, parts, template_points, progress=progress)
+    t3 = time.perf_counter()
+    return kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1, "self_check": t3 - t2}
+
+
+def self_check(kin: Kinematics, rec: FrameReconstructor, movie: Movie, parts,
+               template_points: dict, *, progress: bool = False) -> Kinematics:
+    """The fitted model projected back onto every frame's silhouettes
+    (:mod:`hullrec.selfcheck`); frames that agree too little become ``suspect``."""
+    idx = sorted(template_points)
+    rot = body_rotation(kin.yaw[idx], kin.pitch[idx], kin.roll[idx]) if idx else np.empty(
+        (0, 3, 3))
+    template = body_template([template_points[i] for i in idx],
+                             np.array([parts[i].centroid for i in idx]).reshape(-1, 3), rot,
+                             rec.config.voxel_mm)
+
+    def bar(frames):
+        return tqdm(frames, desc=f"{movie.name} check", unit="frame",
+                    disable=None if progress else True, leave=False)
+
+    scores = check_movie(rec, movie.read, kin, template, progress=bar)
+    with np.errstate(invalid="ignore"):
+        worst = np.nanmin(np.where(np.isfinite(scores), scores, np.inf), axis=1)
+    # (a frame with a part missing disagrees where that part is; it is flagged already)
+    complete = np.all([q != "missing" for q in kin.quality.values()], axis=0)
+    suspect = np.isfinite(worst) & (worst < SUSPECT_SCORE) & complete
+    quality = {k: np.where(suspect & (q == "measured"), "suspect", q)
+               for k, q in kin.quality.items()}
+    return replace(kin, agreement=scores, quality=quality)
 
 
 def _save_hull(path: Path, result) -> None:
@@ -204,10 +243,36 @@ def _swap_in(stage: Path, out: Path) -> None:
     shutil.rmtree(old, ignore_errors=True)
 
 
+def self_check_summary(table, names) -> dict:
+    """The self-check in figures: medians, the worst 5 %, and the suspect frames."""
+    if "fit_score" not in table:
+        return {"threshold": SUSPECT_SCORE, "frames_checked": 0}
+    fit = table["fit_score"].to_numpy(float)
+    ok = np.isfinite(fit)
+
+    def r(x):
+        return round(float(x), 4) if np.isfinite(x) else None
+
+    return {"threshold": SUSPECT_SCORE, "frames_checked": int(ok.sum()),
+            "median": r(np.median(fit[ok])) if ok.any() else None,
+            "p05": r(np.percentile(fit[ok], 5)) if ok.any() else None,
+            "suspect_frames": int(np.sum(fit[ok] < SUSPECT_SCORE)),
+            "camera_median": {n: r(np.nanmedian(table[f"fit_{n}"].to_numpy(float)))
+                              if np.isfinite(table[f"fit_{n}"].to_numpy(float)).any()
+                              else None for n in names}}
+
+
 def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
     n = len(status)
     frame = np.arange(n)
     body = np.column_stack([kin.yaw, kin.pitch, kin.roll])
+    fit = {}
+    if kin.agreement is not None:
+        a = kin.agreement
+        with np.errstate(invalid="ignore"):
+            fit["fit_score"] = np.where(np.isfinite(a).any(1), np.nanmin(
+                np.where(np.isfinite(a), a, np.inf), axis=1), np.nan)
+        fit.update({f"fit_{name}": a[:, c] for c, name in enumerate(movie.calibration.names)})
     extra = {
         "body_quality": kin.quality["body"],
         "left_quality": kin.quality["left"],
@@ -216,6 +281,7 @@ def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
         "left_voxels": kin.counts["left"],
         "right_voxels": kin.counts["right"],
         "status": status,
+        **fit,
     }
     return kinematics_table(frame, movie.fps, movie.info.onset_frame, kin.position, body,
                             np.column_stack(kin.wings["left"]),
@@ -283,6 +349,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                 "status_counts": {s: int(np.sum(status == s)) for s in sorted(set(status))},
                 "filled_frames": kin.filled,
                 "missing_frames": missing,
+                "self_check": self_check_summary(table, rec.names),
                 "hinges_body_mm": {k: np.round(v, 4).tolist() for k, v in kin.hinges.items()},
                 "wing_span_mm": {k: round(v, 4) for k, v in kin.span_mm.items()},
                 "segmentation": {nm: s.to_dict() for nm, s in zip(rec.names, rec.segmenters,
