@@ -79,14 +79,16 @@ def estimate_background(frames: np.ndarray, percentile: float = 90.0) -> np.ndar
         closed = np.maximum(cv2.resize(closed, (w, h), interpolation=cv2.INTER_LINEAR), bright)
     dark_always = (bright < 0.85 * closed).astype(np.uint8)
     if dark_always.any():
-        # Fill only what the fly may be: as dark as its body (measured where it moved),
-        # next to where it moved, and clear of the image border (the fly touching a border
+        # Fill only what the fly may be: as dark as its body (measured where it moved) or
+        # changing over time, next to where it moved, and clear of the image border (the fly touching a border
         # is not measured anyway). Static clutter stays in the background: faint dust and
         # scratches, and a tether or the dark rim of the field, which reach the border.
         low = np.percentile(frames, 100 - percentile, axis=0).astype(np.float32)
         # the fly was here at times: clearly darker in some frames than in others (beyond the
         # noise, which dominates where the background itself is nearly black)
-        moving = (low < 0.85 * bright) & (bright - low > 8 * _temporal_noise(frames))
+        changes = bright - low > 8 * _temporal_noise(frames)
+        moving = (low < 0.85 * bright) & changes
+        moving_any = changes & (dark_always > 0)
         if moving.any():
             body_level = float(np.percentile(1 - low[moving] / closed[moving], 90))
             near = cv2.dilate(moving.astype(np.uint8), _disk(5)) > 0
@@ -98,7 +100,9 @@ def estimate_background(frames: np.ndarray, percentile: float = 90.0) -> np.ndar
             border = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0],
                                                labels[:, -1]]))
             fill[border] = False
-            fill &= mean >= 0.5 * body_level
+            # as dark as the body, or always covered but never still (the fly, not clutter)
+            varies = np.bincount(labels.ravel(), moving_any.ravel().astype(float), n) / count
+            fill &= (mean >= 0.5 * body_level) | (varies >= 0.5)
             fill[0] = False
             bright = np.where(fill[labels], closed, bright).astype(np.float32)
     return bright
