@@ -178,7 +178,7 @@ def _body_grid(ellipsoids, step: float) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=16)
-def _placement(parts: tuple, body_length_mm: float, step_fraction: float = 1 / 240):
+def _placement(parts: tuple, body_length_mm: float, step_fraction: float = 1 / 120):
     """Turn about y, scale and centre that put a body's long axis on x_b, centroid at 0.
 
     Returns ``(rotation (3, 3), scale, centring (3,))``: a point ``p`` of ``parts`` goes to
