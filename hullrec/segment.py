@@ -80,15 +80,19 @@ def estimate_background(frames: np.ndarray, percentile: float = 90.0) -> np.ndar
     dark_always = (bright < 0.85 * closed).astype(np.uint8)
     if dark_always.any():
         # Fill only what the fly may be: as dark as its body (measured where it moved) or
-        # changing over time, next to where it moved, and clear of the image border (the fly touching a border
+        # never still, next to where it moved, and clear of the image border (the fly touching a border
         # is not measured anyway). Static clutter stays in the background: faint dust and
         # scratches, and a tether or the dark rim of the field, which reach the border.
         low = np.percentile(frames, 100 - percentile, axis=0).astype(np.float32)
+        sigma = _temporal_noise(frames)
         # the fly was here at times: clearly darker in some frames than in others (beyond the
         # noise, which dominates where the background itself is nearly black)
-        changes = bright - low > 8 * _temporal_noise(frames)
-        moving = (low < 0.85 * bright) & changes
-        moving_any = changes & (dark_always > 0)
+        moving = (low < 0.85 * bright) & (bright - low > 8 * sigma)
+        # covered in every frame and never still (wings and body passing over each other):
+        # no plateau of frames at the bright value, as clutter has in the frames where the
+        # fly is elsewhere
+        plateau = np.mean(np.abs(frames - bright) <= 3 * sigma, axis=0) >= 0.1
+        moving_any = ~plateau & (dark_always > 0)
         if moving.any():
             body_level = float(np.percentile(1 - low[moving] / closed[moving], 90))
             near = cv2.dilate(moving.astype(np.uint8), _disk(5)) > 0

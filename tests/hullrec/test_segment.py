@@ -102,3 +102,33 @@ def test_legs_leave_the_silhouettes_but_the_pin_stays(rng):
     np.testing.assert_array_equal(pin_pixels(out, margin_px=3), out.pin)
     np.testing.assert_array_equal(pin_pixels(s, margin_px=3), out.pin)
     np.testing.assert_array_equal(out.body, s.body)
+
+
+def _cluttered(rng, n=40, h=120, w=160):
+    """The moving fly of :func:`_scene` beside static clutter: a black tether reaching in
+    from the border to near the fly's path, and a faint dust speck on its path."""
+    frames, bg, bodies, wings = _scene(rng, n=n, h=h, w=w)
+    yy, xx = np.mgrid[0:h, 0:w]
+    tether = (np.abs(yy - 0.6 * xx - 10) < 2.5) & (xx < 45)   # from the left border
+    dust = ((xx - 62) ** 2 + (yy - 60) ** 2) <= 9              # 20 % darker, on the path
+    clutter = np.where(tether, 0.02, np.where(dust, 0.8, 1.0))
+    noisy = np.clip(frames.astype(float) * clutter + rng.normal(0, 0.3, frames.shape), 0, 255)
+    return noisy.astype(np.uint8), bg * clutter, bodies, wings, tether, dust
+
+
+def test_static_clutter_stays_in_the_background(rng):
+    frames, bg, bodies, wings, tether, dust = _cluttered(rng)
+    est = estimate_background(frames)
+    # the tether and the dust are kept as they are, not filled in as if the fly hid them
+    assert np.median(np.abs(est[dust] - bg[dust]) / bg[dust]) < 0.05
+    assert np.median(est[tether]) < 0.1 * np.median(est)
+    seg = fit_segmenter(frames, est, open_px=3)
+    assert seg.unknown is not None and seg.unknown[tether].all()
+    assert seg.body_contrast == pytest.approx(0.88, abs=0.04)  # the tether is not the body
+    for k in (5, 20, 35):
+        s = segment(frames[k], seg)
+        fly = bodies[k] | wings[k]
+        assert not (s.full.astype(bool) & tether).any()  # never a silhouette
+        assert np.mean(s.full.astype(bool)[~tether] != fly[~tether]) < 0.004
+        # for carving, unknown pixels are no evidence against the fly
+        assert s.carving("full")[tether].all()

@@ -1,0 +1,97 @@
+"""Roll, head and tail without assumptions about the fly: the wings' plane of symmetry, the
+hinges' readings, the pin check, continuity that one bad frame cannot turn."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+
+from hullrec.parts import NAN3, FrameParts, WingPart, symmetry_normal
+from hullrec.reconstruct import _FLIPS, check_pin, flip_parts, orient_frames
+from hullrec.track import _orient_axes
+
+
+def _wing_cloud(rng, n=800):
+    """A flat wing-like cloud on the +y side (mm), with some thickness."""
+    r = rng.uniform(0.2, 2.5, n)
+    w = rng.uniform(-0.35, 0.2, n) * np.sin(np.pi * r / 2.5)
+    return np.column_stack([0.3 + 0.4 * r * 0.3 + w * 0.5, 0.25 + r,
+                            0.4 + 0.3 * r + w * 0.8]) + rng.normal(0, 0.02, (n, 3))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_symmetry_normal_finds_the_sagittal_plane(seed):
+    rng = np.random.default_rng(seed)
+    left = _wing_cloud(rng)
+    right = left * [1, -1, 1]
+    rot = Rotation.random(random_state=seed).as_matrix()
+    pts = np.concatenate([left, right]) @ rot.T
+    axis, normal = rot[:, 0], rot[:, 1]
+    found = symmetry_normal(pts, axis)
+    assert np.degrees(np.arccos(min(1.0, abs(found @ normal)))) < 1.0
+    assert abs(found @ axis) < 1e-9
+    assert np.isnan(symmetry_normal(pts[:5], axis)).all()
+
+
+def _parts(rot, centroid, hinge, tips, pin=False):
+    """Frame parts whose wings are lines from the hinge pair to ``tips`` (body coords)."""
+    wings = []
+    for side, tip in zip((1, -1), tips, strict=True):
+        h = hinge * [1, side, 1]
+        t = centroid + rot @ tip
+        axis = rot @ (tip - h) / np.linalg.norm(tip - h)
+        wings.append(WingPart(100, t, axis, centroid + rot @ h, NAN3))
+    return FrameParts(centroid, rot[:, 0], rot[:, 1], rot[:, 2], pin, 1000, 0, *wings,
+                      symmetry_normal=rot[:, 1])
+
+
+def test_orient_frames_undoes_any_reading(rng):
+    hinge = np.array([0.5, 0.3, 0.45])
+    parts, truth = [], []
+    for _ in range(30):
+        rot = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        phi = rng.uniform(0.3, 2.8)
+        span = 2.5 * np.array([np.cos(phi) * 0.7, np.sin(phi), -0.7 * np.cos(phi) + 0.2])
+        tip = hinge + span
+        p = _parts(rot, rng.normal(0, 1, 3), hinge, (tip, tip * [1, -1, 1]))
+        flip = _FLIPS[int(rng.integers(4))]
+        parts.append(flip_parts(p, *flip))
+        truth.append(flip)
+    flips, h, agree = orient_frames(parts)
+    assert flips == truth  # each frame read back as it was drawn
+    np.testing.assert_allclose(h, hinge, atol=1e-6)
+    assert agree == 1.0
+
+
+def test_a_leg_is_not_taken_for_a_pin():
+    rot = np.eye(3)
+    hinge = np.array([0.5, 0.3, 0.45])
+    tip = hinge + [0.0, 2.5, 0.0]
+    good = _parts(rot, np.zeros(3), hinge, (tip, tip * [1, -1, 1]), pin=True)
+    tilted = Rotation.from_rotvec([np.radians(35), 0, 0]).as_matrix()
+    leg = FrameParts(good.centroid, good.axis, tilted[:, 1], tilted[:, 2], True, 1000, 30,
+                     good.a, good.b, symmetry_normal=rot[:, 1])
+    assert check_pin([good] * 10)["used"]
+    res = check_pin([leg] * 10)
+    assert not res["used"] and "not a pin" in res["reason"] and res["angle_deg"] == 35.0
+    # a pin seen in too few frames is not used either
+    unseen = replace(good, pin_found=False)
+    res = check_pin([good] * 2 + [unseen] * 10)
+    assert not res["used"] and res["found_share"] == pytest.approx(2 / 12, abs=1e-3)
+
+
+def test_continuity_survives_a_bad_frame(rng):
+    n = 60
+    t = np.linspace(0, 1, n)
+    axis = np.column_stack([np.cos(t), np.sin(t), 0.1 * t])
+    axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+    raw = axis * rng.choice([-1, 1], n)[:, None]
+    # frames 20 and 21 measured 100° and 170° off: a chain of neighbours would turn there
+    for i, deg in ((20, 100), (21, 170)):
+        r = Rotation.from_rotvec(np.radians(deg) * np.array([0, 0, 1.0])).as_matrix()
+        raw[i] = r @ axis[i]
+    vote = np.ones(n) * np.sign(np.sum(raw * axis, 1))
+    out = _orient_axes(raw, vote, max_gap=8)
+    good = np.r_[0:20, 22:n]
+    assert np.all(np.sum(out[good] * axis[good], 1) > 0.99)
