@@ -80,9 +80,10 @@ def estimate_background(frames: np.ndarray, percentile: float = 90.0) -> np.ndar
     dark_always = (bright < 0.85 * closed).astype(np.uint8)
     if dark_always.any():
         # Fill only what the fly may be: as dark as its body (measured where it moved) or
-        # never still, next to where it moved, and clear of the image border (the fly touching a border
-        # is not measured anyway). Static clutter stays in the background: faint dust and
-        # scratches, and a tether or the dark rim of the field, which reach the border.
+        # never still, next to where it moved, and clear of the image border (the fly
+        # touching a border is not measured anyway). Static clutter stays in the
+        # background: faint dust and scratches, and a tether or the dark rim of the field,
+        # which reach the border.
         low = np.percentile(frames, 100 - percentile, axis=0).astype(np.float32)
         sigma = _temporal_noise(frames)
         # the fly was here at times: clearly darker in some frames than in others (beyond the

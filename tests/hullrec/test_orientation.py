@@ -67,7 +67,7 @@ def test_orient_frames_undoes_any_reading(rng):
 def test_a_leg_is_not_taken_for_a_pin():
     rot = np.eye(3)
     hinge = np.array([0.5, 0.3, 0.45])
-    tip = hinge + [0.0, 2.5, 0.0]
+    tip = hinge + np.array([0.0, 2.5, 0.0])
     good = _parts(rot, np.zeros(3), hinge, (tip, tip * [1, -1, 1]), pin=True)
     tilted = Rotation.from_rotvec([np.radians(35), 0, 0]).as_matrix()
     leg = FrameParts(good.centroid, good.axis, tilted[:, 1], tilted[:, 2], True, 1000, 30,

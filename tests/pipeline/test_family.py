@@ -124,7 +124,7 @@ def test_read_backgrounds_names_the_problem(tmp_path):
         read_backgrounds(tmp_path / "bg")
     cv2.imwrite(str(tmp_path / "bg" / "c2.png"), np.full((20, 30, 3), 100, np.uint8))
     (tmp_path / "bg" / "c3.png").write_bytes(b"not an image")
-    with pytest.raises(InputError, match="c3.png: not a readable image"):
+    with pytest.raises(InputError, match=r"c3\.png: not a readable image"):
         read_backgrounds(tmp_path / "bg", n=4)
     (tmp_path / "bg" / "c3.png").unlink()
     imgs = read_backgrounds(tmp_path / "bg")
