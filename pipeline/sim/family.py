@@ -303,6 +303,6 @@ def fit_background(image: np.ndarray, size: tuple[int, int],
     if scale > 1.0:
         img = cv2.resize(img, (math.ceil(img.shape[1] * scale), math.ceil(img.shape[0] * scale)),
                          interpolation=cv2.INTER_LINEAR)
-    c0 = int(round(crop[0] * (img.shape[1] - w)))
-    r0 = int(round(crop[1] * (img.shape[0] - h)))
+    c0 = round(crop[0] * (img.shape[1] - w))
+    r0 = round(crop[1] * (img.shape[0] - h))
     return np.ascontiguousarray(img[r0:r0 + h, c0:c0 + w])
