@@ -1,4 +1,4 @@
-"""The paper's analyses on simulated flies with known answers (issue 14).
+"""The paper's analyses on simulated flies with known answers.
 
 Prints:
 

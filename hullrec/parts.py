@@ -9,8 +9,9 @@ Per frame (pure geometry, lab frame, mm):
   the largest connected group. It lies in the sagittal plane on the dorsal side, which gives
   the body's roll;
 - **wings**: the remaining voxels, away from the body and pin, split by the sagittal plane
-  (spanned by the long axis and the pin's direction; without a pin, by the plane the wing
-  voxels are most evenly spread across). For each side: tip (mean of the farthest voxels),
+  (spanned by the long axis and the pin's direction; without a pin, or when the movie's
+  pin turned out not to be one, the plane about which the wing voxels are most nearly mirror
+  images, :func:`symmetry_normal`). For each side: tip (mean of the farthest voxels),
   principal axis, root (the voxels nearest the hinge end), chord direction (the longest
   voxel pair across the span in the outer part of the wing, as the lab's pipeline did), voxel
   count.

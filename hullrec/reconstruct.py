@@ -550,7 +550,7 @@ def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
     if share < min_share:
         used, why = False, f"a pin in {100 * share:.0f} % of the sampled frames only"
     elif angle is None:
-        used, why = True, "the pin, found in most frames (no plane of symmetry to check it)"
+        used, why = True, "the pin (no plane of symmetry to check it against)"
     elif angle > max_angle_deg:
         used, why = False, (f"the thin dark part lies {angle:.0f}° out of the plane of "
                             "symmetry: not a pin (the roll comes from the wings' symmetry)")

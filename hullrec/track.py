@@ -3,8 +3,10 @@
 Steps (all vectorised over frames; lab frame, mm, radians inside):
 
 1. **Head and tail**: the long axis is made continuous from frame to frame, then each run of
-   frames takes the sign that puts the wing roots anterior of the body centroid (the hinges
-   sit on the thorax, ahead of the centroid).
+   frames takes the sign its frames vote for: the reading under which the wings' lines meet
+   the movie's hinges (:meth:`hullrec.reconstruct.FrameReconstructor.orient`), or without
+   hinges the one that puts the wing roots anterior of the body centroid (the hinges sit on
+   the thorax, ahead of the centroid).
 2. **Body frame**: ``x_b`` the signed axis, ``z_b`` the dorsal direction (from the pin, or
    from the wings' plane of symmetry) orthogonalised, made continuous and each run signed
    so that the wing roots are dorsal, ``y_b = z_b × x_b``; body angles by

@@ -256,7 +256,10 @@ def self_check_summary(table, names) -> dict:
     return {"threshold": SUSPECT_SCORE, "frames_checked": int(ok.sum()),
             "median": r(np.median(fit[ok])) if ok.any() else None,
             "p05": r(np.percentile(fit[ok], 5)) if ok.any() else None,
-            "suspect_frames": int(np.sum(fit[ok] < SUSPECT_SCORE)),
+            "below_threshold": int(np.sum(fit[ok] < SUSPECT_SCORE)),
+            # flagged: below the threshold with no part missing (a missing part is flagged)
+            "suspect_frames": int(np.sum(np.any([table[f"{p}_quality"] == "suspect"
+                                                 for p in ("body", "left", "right")], axis=0))),
             "camera_median": {n: r(np.nanmedian(table[f"fit_{n}"].to_numpy(float)))
                               if np.isfinite(table[f"fit_{n}"].to_numpy(float)).any()
                               else None for n in names}}

@@ -4,9 +4,10 @@ Parts are trimesh meshes in local frames, posed by the 12-DOF state of docs/conv
 
 - body parts and legs in body coordinates, relative to the body centroid (the state position:
   the centroid of head + thorax + abdomen, without wings, pin or legs);
-- the pin on the notum, in the sagittal plane, tilted backward;
-- each wing as a flat elliptical planform in wing coordinates ``(r, w)``: ``r`` along the span
-  from the hinge, ``w`` along the chord toward the leading edge, posed as
+- the pin on the notum, in the sagittal plane, leaning backward (or forward);
+- each wing as a flat planform (elliptical by default, :class:`FlyShape`) in wing
+  coordinates ``(r, w)``: ``r`` along the span from the hinge, ``w`` along the chord toward
+  the leading edge, posed as
   ``X = hinge + r s + w c`` with ``s, c`` from :func:`hullrec.angles.wing_vectors`.
 
 Lengths in millimetres, angles in radians.
@@ -264,7 +265,7 @@ class FlyModel:
         object.__setattr__(self, "_wing", self._wing_mesh())
 
     def _wing_mesh(self, n: int = 40):
-        """Flat elliptical planform in wing coordinates (r, w, 0), w toward the leading edge."""
+        """Flat planform in wing coordinates (r, w, 0), w toward the leading edge."""
         m = self.morphology
         r = m.wing_span_mm * (1 - np.cos(np.linspace(0, np.pi, n))) / 2  # denser at the ends
         c = self.chord_length_mm(r)

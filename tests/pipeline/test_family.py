@@ -4,6 +4,7 @@ ranges, reproducible, exact truth for every drawn shape, rigs that keep the fly 
 import json
 import math
 from dataclasses import asdict
+from pathlib import Path
 
 import cv2
 import numpy as np
@@ -131,8 +132,8 @@ def test_read_backgrounds_names_the_problem(tmp_path):
     assert [i.shape for i in imgs] == [(20, 30)] * 3 and imgs[2].max() == 100
 
 
-def test_generate_vary_records_the_draw(tmp_path, shared_data):
-    bgs = read_backgrounds(shared_data / "backgrounds")
+def test_generate_vary_records_the_draw(tmp_path):
+    bgs = read_backgrounds(Path(__file__).resolve().parents[2] / "sample_data" / "backgrounds")
     out = generate_movie(tmp_path / "m", GenerateOptions(
         scenario="hover", frames=3, seed=2, vary=6, pin=False, video=False,
         backgrounds=bgs), progress=False)
