@@ -24,6 +24,7 @@ from .segment import (
     Silhouettes,
     estimate_background,
     fit_segmenter,
+    pool_wing_levels,
     remove_legs,
     segment,
 )
@@ -499,6 +500,7 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
         bg = estimate_background(frames, cfg.background_percentile)
         segs.append(fit_segmenter(frames, bg, open_px=0, full_fraction=cfg.full_fraction,
                                   name=cam.name))
+    segs = pool_wing_levels(segs, cfg.full_fraction)
     # pin-opening disk from the image scale at the fly
     centres = []
     for i in range(len(idx)):

@@ -33,7 +33,9 @@ __all__ = [
     "dark_background",
     "estimate_background",
     "fit_segmenter",
+    "levels_segmenter",
     "pin_pixels",
+    "pool_wing_levels",
     "remove_legs",
     "segment",
     "thin_parts",
@@ -133,6 +135,8 @@ class Segmenter:
         background.
     open_px : int
         Diameter of the disk that opens the dark silhouette into the body silhouette.
+    floor : float
+        The lowest contrast told from noise (the thresholds never go below it).
     unknown : numpy.ndarray, shape (H, W), uint8, optional
         Pixels whose background is too dark to see the fly against (a tether, the dark rim of
         the field, dirt): never part of a silhouette, and no evidence against the fly either
@@ -147,6 +151,7 @@ class Segmenter:
     noise: float
     open_px: int
     unknown: np.ndarray | None = None
+    floor: float = 0.04
     _full: np.ndarray = None
     _dark: np.ndarray = None
     _gain_idx: np.ndarray = None
@@ -226,16 +231,72 @@ def fit_segmenter(frames: np.ndarray, background: np.ndarray, *, open_px: int,
     v = np.clip(fly * 255.0, 0, 255).astype(np.uint8)
     t, _ = cv2.threshold(v.reshape(-1, 1), 0, 255, cv2.THRESH_BINARY + cv2.THRESH_OTSU)
     split = float(t) / 255.0
-    wing = float(np.median(fly[fly <= split])) if np.any(fly <= split) else split
-    body = float(np.median(fly[fly > split])) if np.any(fly > split) else split
+    # Each level is a peak of the contrast histogram: fully covered pixels pile up there,
+    # the partly covered pixels at every edge spread below it (and would pull a median
+    # down). The single wing is the lowest clear peak below the split: two wings over each
+    # other make a darker one (in a side view it can be the larger).
+    width = max(2 * noise, 0.02)
+    wing = _lowest_peak(fly[fly <= split], width) if np.any(fly <= split) else split
+    body = _lowest_peak(fly[fly > split], width, lowest=False) if np.any(fly > split) \
+        else split
+    return levels_segmenter(b, wing, body, noise=noise, floor=floor, open_px=open_px,
+                            full_fraction=full_fraction,
+                            unknown=unknown if unknown.any() else None)
+
+
+def levels_segmenter(background: np.ndarray, wing: float, body: float, *, noise: float,
+                     floor: float, open_px: int, full_fraction: float = 0.5,
+                     unknown: np.ndarray | None = None) -> Segmenter:
+    """The segmenter of given wing and body contrasts (thresholds as :func:`fit_segmenter`)."""
     full = max(full_fraction * wing, floor)
     # two wings over each other are darker than one: keep them out of the dark silhouette
     overlap = 1.0 - (1.0 - wing) ** 2
     dark = 0.5 * (overlap + body) if overlap < body - 2 * floor else 0.5 * (wing + body)
     dark = max(dark, full + floor)
-    return Segmenter(background=b, full_contrast=full, dark_contrast=dark, wing_contrast=wing,
-                     body_contrast=body, noise=noise, open_px=int(open_px),
-                     unknown=unknown if unknown.any() else None)
+    return Segmenter(background=background, full_contrast=full, dark_contrast=dark,
+                     wing_contrast=wing, body_contrast=body, noise=noise, open_px=int(open_px),
+                     unknown=unknown, floor=floor)
+
+
+def pool_wing_levels(segmenters, full_fraction: float = 0.5, tolerance: float = 0.1):
+    """One wing level for all cameras: a wing's contrast is its transmission, the same in
+    every view. A camera whose level is more than ``tolerance`` from the median of all
+    (e.g. a side view where the two wings overlap more than they show singly) takes the
+    median."""
+    levels = np.array([s.wing_contrast for s in segmenters])
+    med = float(np.median(levels))
+    return [s if abs(s.wing_contrast - med) <= tolerance else
+            levels_segmenter(s.background, med, s.body_contrast, noise=s.noise, floor=s.floor,
+                             open_px=s.open_px, full_fraction=full_fraction, unknown=s.unknown)
+            for s in segmenters]
+
+
+def _lowest_peak(values: np.ndarray, width: float, lowest: bool = True,
+                 prominence: float = 0.25) -> float:
+    """The lowest (or, with ``lowest=False``, the highest) peak of a histogram of ``values``.
+
+    Peaks are local maxima of the histogram (bins of ``width``, smoothed over three bins,
+    which also evens out the comb of quantised images) at least ``prominence`` times as
+    high as the tallest; the peak is refined by a parabola.
+    """
+    lo = float(values.min())
+    n = max(1, int(np.ceil((float(values.max()) - lo) / width)))
+    if n < 3:
+        return float(np.median(values))
+    counts, edges = np.histogram(values, bins=n, range=(lo, lo + n * width))
+    smooth = np.convolve(np.pad(counts.astype(float), 2, mode="constant"),
+                         [1 / 9, 2 / 9, 3 / 9, 2 / 9, 1 / 9], mode="valid")
+    padded = np.pad(smooth, 1, mode="constant")
+    peak = (smooth >= padded[:-2]) & (smooth >= padded[2:]) & \
+        (smooth >= prominence * smooth.max())
+    idx = np.flatnonzero(peak)
+    k = int(idx[0] if lowest else idx[-1])
+    shift = 0.0
+    if 0 < k < n - 1:
+        a, b, c = smooth[k - 1], smooth[k], smooth[k + 1]
+        denom = a - 2 * b + c
+        shift = float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5)) if denom < 0 else 0.0
+    return float(edges[k] + width * (0.5 + shift))
 
 
 def dark_background(frames: np.ndarray, background: np.ndarray, *, min_snr: float = 20.0,
