@@ -9,6 +9,7 @@ from hullrec.segment import (
     estimate_background,
     fit_segmenter,
     pin_pixels,
+    pool_wing_levels,
     remove_legs,
     segment,
 )
@@ -132,3 +133,40 @@ def test_static_clutter_stays_in_the_background(rng):
         assert np.mean(s.full.astype(bool)[~tether] != fly[~tether]) < 0.004
         # for carving, unknown pixels are no evidence against the fly
         assert s.carving("full")[tether].all()
+
+
+def _side_view(rng, n=40, h=120, w=160, noise=0.0):
+    """A side view: the two wings mostly over each other (darker than one), a sliver of
+    single wing, a body, and anti-aliased (partly covered) edges everywhere; noise-free by
+    default, as a clean render."""
+    yy, xx = np.mgrid[0:h, 0:w].astype(float)
+    frames = []
+    for k in range(n):
+        cx = 50 + k
+        body = np.clip(7.5 - np.hypot((xx - cx) / 2, yy - 60), 0, 1)  # soft-edged
+        t = 1.0 - 0.88 * body
+        for dx in (0.0, 3.0):  # two wings, one slightly behind the other
+            ang = 2 * np.pi * k / 7
+            wx, wy = cx + 18 * np.cos(ang) + dx, 60 + 18 * np.sin(ang)
+            wing = np.clip(5.5 - np.hypot((xx - wx) / 2.5, yy - wy), 0, 1)
+            t *= 1.0 - 0.45 * wing
+        img = 200 * t + rng.normal(0, noise, t.shape)
+        frames.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
+    return np.array(frames)
+
+
+def test_wing_level_survives_overlap_and_edges(rng):
+    """Issue: short clean movies looked fine but were not (the wing level was pulled down
+    by partly covered edge pixels, overlapping wings entered the dark silhouette)."""
+    side = _side_view(rng)
+    seg_side = fit_segmenter(side, estimate_background(side), open_px=3)
+    frames, _bg, _bodies, _wings = _scene(rng)
+    seg = fit_segmenter(frames, estimate_background(frames), open_px=3)
+    assert seg.wing_contrast == pytest.approx(0.45, abs=0.03)
+    pooled = pool_wing_levels([seg, seg_side, seg])
+    assert pooled[1].wing_contrast == pytest.approx(0.45, abs=0.03)
+    overlap = 1 - 0.55**2
+    for s in pooled:
+        # two wings over each other stay out of the dark silhouette, the body is in it
+        assert overlap < s.dark_contrast < 0.88
+        assert s.full_contrast == pytest.approx(0.5 * s.wing_contrast, abs=1e-9)

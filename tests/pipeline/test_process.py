@@ -21,6 +21,7 @@ from pipeline.cli import cli
 from pipeline.movies import FrameWriter, VideoReader
 from pipeline.process import process_movie
 from pipeline.sim.generate import GenerateOptions, generate_movie
+from pipeline.sim.render import Optics
 from pipeline.tables import KINEMATICS_COLUMNS
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "pitch-up"
@@ -79,6 +80,21 @@ def test_generated_movie_follows_conventions_within_the_floors(processed, small_
     res, table = processed
     _check_conventions(table, res.out_dir, small_movie)
     _check_accuracy(table, small_movie)
+
+
+@pytest.mark.slow
+def test_a_short_clean_movie_is_measured(tmp_path):
+    """A noise-free, blur-free 120-frame movie: the wing level comes from the histogram's
+    peaks pooled over the cameras (its median once let overlapping wings into the body's
+    silhouette: 24° RMS of body pitch, every frame flagged ok)."""
+    movie = tmp_path / "clean"
+    generate_movie(movie, GenerateOptions(
+        scenario="pitch-up", frames=120, seed=1, image_size=(256, 256),
+        optics=Optics(read_noise=0.0, shot_noise=0.0, exposure_us=0.0)), progress=False)
+    res = process_movie(movie, tmp_path / "out")
+    table = pd.read_csv(res.out_dir / "kinematics.csv")
+    _check_accuracy(table, movie)
+    assert (table.fit_score.dropna() >= 0.75).mean() > 0.95
 
 
 def test_fly_out_of_view_gives_nan_rows(tmp_path):
