@@ -1,6 +1,7 @@
 """Reconstruction accuracy across a family of flies, rigs and footage (``--vary``).
 
-    python bench/generalization.py [--draws 24] [--frames N] [--keep DIR] [--only K,...]
+    python bench/generalization.py [--draws 24] [--frames N] [--keep DIR] [--out DIR]
+                                   [--only K,...]
 
 Each draw k = 1..N is one movie of ``hullrec generate --vary k``, with the scenarios taken in
 turn (hover, pitch-up, pitch-down, large-pitch-down, yaw-roll); every fourth draw (k = 4, 8,
@@ -8,7 +9,7 @@ turn (hover, pitch-up, pitch-down, large-pitch-down, yaw-roll); every fourth dra
 of ``sample_data/backgrounds`` (MIT, a backlit fly rig), on top of the draws that have no pin
 of their own. It prints per movie and in summary (median, worst) every RMS error of the
 accuracy table against ``truth.csv``, the frames processed, and the head-tail reversals, and
-writes the table to ``DIR/generalization.csv``.
+writes the table to ``generalization.csv`` beside the reconstructions.
 """
 
 import argparse
@@ -51,8 +52,12 @@ def main():
     ap.add_argument("--frames", type=int, default=None,
                     help="frames per movie (default: each scenario's)")
     ap.add_argument("--keep", type=Path, default=None, help="keep the movies here")
+    ap.add_argument("--out", type=Path, default=None,
+                    help="reconstructions here (default: DIR/out)")
     args = ap.parse_args()
     root = args.keep or Path(tempfile.mkdtemp(prefix="hullrec-generalization-"))
+    out = args.out or root / "out"
+    out.mkdir(parents=True, exist_ok=True)
     backgrounds = read_backgrounds(ROOT / "sample_data" / "backgrounds")
     only = {int(k) for k in args.only.split(",")} if args.only else None
     rows = []
@@ -72,7 +77,7 @@ def main():
                else 0, "real_background": real}
         t0 = time.perf_counter()
         try:
-            res = process_movie(movie, root / "out")
+            res = process_movie(movie, out)
         except Exception as exc:  # a failed movie is a result of the benchmark
             row.update(failed=f"{type(exc).__name__}: {exc}".splitlines()[0])
             print(f"{name}: FAILED {row['failed']}", flush=True)
@@ -86,7 +91,7 @@ def main():
         rows.append(row)
         print(f"{name}: {res.n_frames} frames in {dt:.0f} s", flush=True)
     table = pd.DataFrame(rows)
-    table.to_csv(root / "generalization.csv", index=False)
+    table.to_csv(out / "generalization.csv", index=False)
     print()
     print(f"{'draw':22s}{'pin':>4s}{'legs':>5s}{'bg':>5s}"
           + "".join(f"{h:>8s}" for _, h in COLUMNS) + f"{'frames':>8s}")
@@ -110,7 +115,7 @@ def main():
     failed = len(table) - len(ok)
     print(f"\n{len(table)} movies, {failed} failed, {reversed_movies} reversed head to tail "
           f"(most frames), {int((ok['reversed_fraction'] > 0).sum()) if len(ok) else 0} with "
-          f"any reversed frame; movies and generalization.csv in {root}")
+          f"any reversed frame; movies in {root}, generalization.csv in {out}")
 
 
 if __name__ == "__main__":
