@@ -291,7 +291,7 @@ def silhouette_pin(projections: np.ndarray, silhouettes, *, margin_px: int = 3,
     return np.linalg.svd(np.array(rows))[2][-1]
 
 
-def symmetry_normal(points: np.ndarray, axis: np.ndarray, *, max_points: int = 600,
+def symmetry_normal(points: np.ndarray, axis: np.ndarray, *, max_points: int = 400,
                     cap_mm: float = 0.3) -> np.ndarray:
     """Normal of the plane through ``axis`` about which ``points`` are most nearly symmetric.
 
@@ -299,7 +299,7 @@ def symmetry_normal(points: np.ndarray, axis: np.ndarray, *, max_points: int = 6
     sagittal plane, whatever the fly's shape, planform or pin. Each candidate plane (through
     the origin, containing the axis) reflects the points, and its cost is the mean distance
     of the reflected points to the nearest original point (capped at ``cap_mm``, so that an
-    unmatched part counts the same wherever it is); 5° steps over 180°, then 0.5° steps
+    unmatched part counts the same wherever it is); 6° steps over 180°, then 0.5° steps
     around the best.
 
     Parameters
@@ -330,16 +330,16 @@ def symmetry_normal(points: np.ndarray, axis: np.ndarray, *, max_points: int = 6
         d, _ = tree.query(mirrored.reshape(-1, 3), distance_upper_bound=cap_mm)
         return np.minimum(d, cap_mm).reshape(len(psi), -1).mean(axis=1)
 
-    coarse = np.radians(np.arange(0.0, 180.0, 5.0))
+    coarse = np.radians(np.arange(0.0, 180.0, 6.0))
     best = coarse[int(np.argmin(cost(coarse)))]
-    fine = best + np.radians(np.arange(-5.0, 5.25, 0.5))
+    fine = best + np.radians(np.arange(-6.0, 6.25, 0.5))
     psi = fine[int(np.argmin(cost(fine)))]
     return np.cos(psi) * e1 + np.sin(psi) * e2
 
 
 def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
                   pin_direction: np.ndarray | None = None, use_pin: bool = True,
-                  near_voxels: int = 2,
+                  symmetry: bool = False, near_voxels: int = 2,
                   min_body_voxels: int = 50,
                   min_pin_voxels: int = 12, min_wing_voxels: int = 30,
                   tip_fraction: float = 0.03, keep_points: bool = False,
@@ -358,6 +358,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     use_pin : bool
         Take the roll from the pin when one is found (False when the movie's "pin" turned out
         not to lie in the plane of symmetry: a leg, a tether).
+    symmetry : bool
+        Find the wings' plane of symmetry even when the pin gives the roll (to check the
+        pin, :func:`hullrec.reconstruct.check_pin`); otherwise only when it is needed.
     near_voxels : int
         Voxels within this distance of the body (or pin) belong to neither wing.
     min_body_voxels, min_pin_voxels, min_wing_voxels : int
@@ -399,7 +402,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     wpts = hull.points[wing_sel]
     d = wpts - centroid
     d_perp = d - np.outer(d @ axis, axis)
-    sym = symmetry_normal(d, axis) if len(wpts) >= 2 * min_wing_voxels else NAN3.copy()
+    needed = symmetry or not (pin_found and use_pin)
+    sym = symmetry_normal(d, axis) if needed and len(wpts) >= 2 * min_wing_voxels \
+        else NAN3.copy()
 
     if pin_found and use_pin:
         p = pin_pts.mean(0) - centroid

@@ -155,6 +155,7 @@ class FrameReconstructor:
         return out
 
     def __call__(self, frames: Sequence[np.ndarray], *, prev_axis: np.ndarray | None = None,
+                 symmetry: bool = False,
                  keep_hull: bool = False, keep_points: bool = False,
                  keep_silhouettes: bool = False) -> FrameResult:
         """Reconstruct one frame set (one 2D frame per camera, calibration order).
@@ -166,6 +167,8 @@ class FrameReconstructor:
             The previous frame's signed body axis: the new axis takes the sign nearest to it
             (head and tail by continuity). Without it the wing roots decide (they are anterior
             of the body centroid).
+        symmetry : bool
+            Find the wings' plane of symmetry even when the pin gives the roll.
         keep_hull, keep_points, keep_silhouettes : bool
             Keep the hull, the wing voxels, the silhouettes in the result.
         """
@@ -185,7 +188,7 @@ class FrameReconstructor:
         pin = silhouette_pin(self.projections, sil,
                              margin_px=max(1, max(s.open_px for s in self.segmenters) // 2))
         parts = measure_parts(hull, axis=axis, pin_direction=pin, use_pin=self.use_pin,
-                              near_voxels=cfg.near_voxels,
+                              symmetry=symmetry, near_voxels=cfg.near_voxels,
                               tip_fraction=cfg.tip_fraction, keep_points=keep_points,
                               hull_chord=self.hinges is None)
         if not np.isfinite(parts.centroid).all():
@@ -517,7 +520,7 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
     recon = FrameReconstructor(projections=p, R_up=r_up, segmenters=tuple(segs), config=cfg,
                                names=calibration.names)
     frame_sets = [[stacks[c][i] for c in range(len(segs))] for i in range(len(idx))]
-    first = [recon(fs) for fs in frame_sets]
+    first = [recon(fs, symmetry=True) for fs in frame_sets]
     check = check_pin([r.parts for r in first if r.status == "ok"])
     recon = replace(recon, use_pin=check["used"], pin_check=check)
     step = max(1, len(idx) // cfg.hinge_frames)

@@ -28,6 +28,18 @@ __all__ = ["MIN_DEFLECTION_DEG", "analyze_file", "analyze_table", "attribute_tab
 MIN_DEFLECTION_DEG = 5.0
 
 
+
+def _wingbeats(table, t: np.ndarray, name: str):
+    """The wingbeats of a kinematics table; at least 3, else a one-line error naming it."""
+    try:
+        beats = find_wingbeats(t, table["left_stroke_deg"].to_numpy(float),
+                               table["right_stroke_deg"].to_numpy(float))
+    except ValueError as exc:
+        raise InputError(f"{name}: {exc}") from None
+    if len(beats) < 3:
+        raise InputError(f"{name}: only {len(beats)} wingbeats found (need 3 or more)")
+    return beats
+
 def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
                   morphology: Morphology | None = None, fit_window_ms: float = 80.0,
                   phi_front_sd_deg: float = 1.0,
@@ -66,13 +78,7 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     fin = np.isfinite(pitch)
     rate = np.full_like(pitch, np.nan)
     rate[fin] = np.gradient(pitch[fin], t[fin] / 1e3)
-    try:
-        beats = find_wingbeats(t, table["left_stroke_deg"].to_numpy(float),
-                               table["right_stroke_deg"].to_numpy(float))
-    except ValueError as exc:
-        raise InputError(f"{name}: {exc}") from None
-    if len(beats) < 3:
-        raise InputError(f"{name}: only {len(beats)} wingbeats found (need 3 or more)")
+    beats = _wingbeats(table, t, name)
     torque = quasi_steady_torque(table, fps, morphology)[:, 1]
     m = morphology or Morphology()
     front = beats.phi_front["mean"]
@@ -200,13 +206,7 @@ def attribute_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     t, pitch = pitch_series(table, fps, onset_frame)
     if np.isfinite(pitch).sum() < 8:
         raise InputError(f"{name}: too few frames with a body pitch")
-    try:
-        beats = find_wingbeats(t, table["left_stroke_deg"].to_numpy(float),
-                               table["right_stroke_deg"].to_numpy(float))
-    except ValueError as exc:
-        raise InputError(f"{name}: {exc}") from None
-    if len(beats) < 3:
-        raise InputError(f"{name}: only {len(beats)} wingbeats found (need 3 or more)")
+    beats = _wingbeats(table, t, name)
     front = beats.phi_front["mean"]
     pre = beats.t_ms < 0
     base = np.nanmean(front[pre]) if np.isfinite(front[pre]).any() else front[0]
