@@ -174,24 +174,17 @@ def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
     elif workers <= 1 or len(movies) == 1:
         outcomes = [process_one(m, out_root, progress=progress, **kw) for m in movies]
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor
-
-        from tqdm import tqdm
-
-        # spawn, not fork: forking a process whose OpenCV/BLAS threads hold locks can hang
-        ctx = multiprocessing.get_context("spawn")
-        pool = ProcessPoolExecutor(max_workers=workers, initializer=_limit_threads,
-                                   mp_context=ctx)
-        try:
-            futures = [pool.submit(process_one, m, out_root, **kw) for m in movies]
-            outcomes = [_result(f, m, out_root) for f, m in
-                        tqdm(list(zip(futures, movies, strict=True)), desc="movies",
-                             unit="movie", disable=None if progress else True)]
-        except BaseException:  # Ctrl-C (which reaches the workers too): start no other movie
-            pool.shutdown(wait=False, cancel_futures=True)
-            raise
-        pool.shutdown()
+        outcomes, broken = _in_pool(movies, workers, out_root, progress, kw)
+        # A worker that dies (killed, out of memory) breaks the whole pool: every movie not
+        # finished then failed with it. Each of those runs again on its own, so that only
+        # the movie that kills its worker fails.
+        for i in broken:
+            again, still = _in_pool([movies[i]], 1, out_root, False, kw)
+            outcomes[i] = again[0] if not still else MovieOutcome(
+                movies[i], "failed", "its worker process died (killed, or out of memory)",
+                0.0)
+            if still:
+                log.error("%s: %s", movies[i], outcomes[i].message)
     _write_summary(out_root, outcomes)
     _experiment_report(out_root)
     return outcomes
@@ -210,10 +203,40 @@ def _check_output(out_root: Path) -> None:
                          f"({exc.strerror or type(exc).__name__})") from None
 
 
+def _in_pool(movies: list[Path], workers: int, out_root: Path, progress: bool, kw: dict):
+    """Movies in a process pool: their outcomes, and the indices of those that a dying
+    worker took down with the pool (``BrokenProcessPool``)."""
+    import multiprocessing
+    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures.process import BrokenProcessPool
+
+    from tqdm import tqdm
+
+    # spawn, not fork: forking a process whose OpenCV/BLAS threads hold locks can hang
+    ctx = multiprocessing.get_context("spawn")
+    pool = ProcessPoolExecutor(max_workers=workers, initializer=_limit_threads, mp_context=ctx)
+    outcomes, broken = [], []
+    try:
+        futures = [pool.submit(process_one, m, out_root, **kw) for m in movies]
+        for i, (f, m) in enumerate(tqdm(list(zip(futures, movies, strict=True)),
+                                        desc="movies", unit="movie",
+                                        disable=None if progress else True)):
+            try:
+                outcomes.append(f.result())
+            except BrokenProcessPool:
+                broken.append(i)
+                outcomes.append(MovieOutcome(m, "failed", "its worker process died", 0.0))
+            except Exception:
+                outcomes.append(_result(f, m, out_root))
+    except BaseException:  # Ctrl-C (which reaches the workers too): start no other movie
+        pool.shutdown(wait=False, cancel_futures=True)
+        raise
+    pool.shutdown()
+    return outcomes, broken
+
+
 def _result(future, movie: Path, out_root: Path) -> MovieOutcome:
-    """A worker's outcome, or a failed one when the worker could not give it. (A worker that
-    dies, killed or out of memory, breaks a process pool: every movie of the pool that had not
-    finished then fails, with ``BrokenProcessPool``; the batch still ends with its summary.)"""
+    """A worker's outcome, or a failed one when the worker could not give it."""
     try:
         return future.result()
     except Exception as exc:

@@ -99,6 +99,47 @@ def test_workers_give_the_serial_results(experiment, serial, tmp_path):
     assert os.path.exists(parallel / "batch_summary.csv")
 
 
+def _pool_workers() -> list[int]:
+    """Process ids of this process's spawned pool workers (from /proc)."""
+    me, found = os.getpid(), []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            ppid = int((d / "stat").read_text().rsplit(")", 1)[1].split()[1])
+            cmd = (d / "cmdline").read_bytes()
+        except (OSError, IndexError, ValueError):
+            continue
+        if ppid == me and b"spawn_main" in cmd:
+            found.append(int(d.name))
+    return found
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_a_dying_worker_fails_no_other_movie(experiment, serial, tmp_path):
+    """A worker killed mid-batch breaks the pool; the movies it took down run again."""
+    import signal
+    import threading
+    import time
+
+    out = tmp_path / "killed"
+    result = {}
+    run = threading.Thread(target=lambda: result.update(outcomes=process_all(
+        [experiment / "day1"], out, workers=2, config=FAST)))
+    run.start()
+    deadline = time.monotonic() + 60
+    while not _pool_workers() and time.monotonic() < deadline:
+        time.sleep(0.05)
+    time.sleep(1.0)  # both movies under way
+    victims = _pool_workers()
+    assert victims, "no pool worker seen"
+    os.kill(victims[0], signal.SIGKILL)
+    run.join(timeout=600)
+    assert [o.status for o in result["outcomes"]] == ["done", "done"]
+    _same_kinematics(serial, out)
+
+
 def test_batch_writes_analysis_reports_and_experiment_summary(serial):
     for name in ("fly1", "fly2"):
         d = serial / name
