@@ -144,8 +144,9 @@ def _near(query: np.ndarray, ref: np.ndarray, shape, radius: int) -> np.ndarray:
     return hit
 
 
-def _largest_group(index: np.ndarray) -> np.ndarray:
-    """Mask of the largest 26-connected group of voxel indices."""
+def _largest_group(index: np.ndarray, min_share: float = 1.0) -> np.ndarray:
+    """Mask of the largest 26-connected group of voxel indices, and of every other group
+    holding at least ``min_share`` of its voxels (1: the largest alone)."""
     if len(index) < 2:
         return np.ones(len(index), bool)
     lo = index.min(0)
@@ -157,7 +158,11 @@ def _largest_group(index: np.ndarray) -> np.ndarray:
     if n <= 1:
         return np.ones(len(index), bool)
     lab = labels[tuple(local.T)]
-    return lab == np.argmax(np.bincount(lab)[1:]) + 1
+    sizes = np.bincount(lab)
+    sizes[0] = 0
+    keep = sizes >= min(min_share, 1.0) * sizes.max()
+    keep[np.argmax(sizes)] = True
+    return keep[lab]
 
 
 def _wing(points: np.ndarray, centroid: np.ndarray, *, tip_fraction: float,
@@ -377,7 +382,8 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     if body.sum() < min_body_voxels:
         return FrameParts.missing()
     bidx = hull.index[body]
-    grp = _largest_group(bidx)
+    # the body's large groups: a head on a thin neck may be carved apart from the thorax
+    grp = _largest_group(bidx, min_share=0.05)
     bpts = hull.points[body][grp]
     bidx = bidx[grp]
     centroid = bpts.mean(0)
