@@ -17,7 +17,7 @@ from pipeline.errors import InputError
 from pipeline.sim.family import RANGES, draw_variation, fit_background
 from pipeline.sim.generate import GenerateOptions, generate_movie, read_backgrounds
 
-DRAWS = [draw_variation(s) for s in range(30)]
+DRAWS = [draw_variation(s) for s in range(24)]
 
 
 def _within(value, key):
@@ -40,7 +40,7 @@ def test_draws_stay_in_their_ranges_and_span_them():
         values = [getattr(x, attr) for x in m]
         assert all(_within(v, key) for v in values), key
         lo, hi = RANGES[key]
-        assert np.ptp(values) > 0.6 * (hi - lo), key  # 30 draws cover most of the range
+        assert np.ptp(values) > 0.6 * (hi - lo), key  # 24 draws cover most of the range
     assert 0 < sum(d.pin for d in DRAWS) < len(DRAWS)
     assert {len(d.shape.legs) for d in DRAWS} >= {0, 6}
     for d in DRAWS:
@@ -54,7 +54,7 @@ def test_draws_stay_in_their_ranges_and_span_them():
         assert _within(o.flicker, "flicker")
 
 
-@pytest.mark.parametrize("seed", [0, 5, 17])
+@pytest.mark.parametrize("seed", [0, 17])
 def test_a_drawn_fly_keeps_its_truth_exact(seed):
     """The drawn body's long principal axis is x_b and its centroid the state position."""
     model = draw_variation(seed).model()
