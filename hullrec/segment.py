@@ -250,8 +250,10 @@ def levels_segmenter(background: np.ndarray, wing: float, body: float, *, noise:
     """The segmenter of given wing and body contrasts (thresholds as :func:`fit_segmenter`)."""
     full = max(full_fraction * wing, floor)
     # two wings over each other are darker than one: keep them out of the dark silhouette
+    # whenever the body is told from them (the margin is the noise's, not the floor's, which
+    # has a minimum: with noisy footage that once let overlapping wings into the body)
     overlap = 1.0 - (1.0 - wing) ** 2
-    dark = 0.5 * (overlap + body) if overlap < body - 2 * floor else 0.5 * (wing + body)
+    dark = 0.5 * (overlap + body) if overlap < body - 4 * noise else 0.5 * (wing + body)
     dark = max(dark, full + floor)
     return Segmenter(background=background, full_contrast=full, dark_contrast=dark,
                      wing_contrast=wing, body_contrast=body, noise=noise, open_px=int(open_px),
