@@ -205,7 +205,8 @@ class FrameReconstructor:
         """Read the frame's axis and dorsal side so that its wings meet the movie's hinges.
 
         The four readings (:data:`_FLIPS`) are scored by the distance of the wings' lines to
-        the hinges; the best is taken, except that with ``keep_axis`` (the axis signed by
+        the hinges (with a pin only the two that keep its dorsal side); the best is taken,
+        except that with ``keep_axis`` (the axis signed by
         continuity with the previous frame) the axis is reversed only when that is better
         by ``margin_mm``. The margins are kept as votes for the movie-wide decision
         (:func:`hullrec.track.track`).
@@ -218,6 +219,9 @@ class FrameReconstructor:
         cost = _line_distance(h, lines)
         vote_x = float(min(cost[1], cost[3]) - min(cost[0], cost[2]))
         vote_z = float(min(cost[2], cost[3]) - min(cost[0], cost[1]))
+        if parts.pin_found:  # the pin is dorsal: only the axis may turn
+            vote_x, vote_z = float(cost[1] - cost[0]), float("nan")
+            cost[[2, 3]] = np.inf
         k = int(np.argmin(cost))
         sx, sz = _FLIPS[k]
         if keep_axis and sx < 0 and vote_x > -margin_mm:
@@ -370,20 +374,31 @@ def orient_frames(parts: Sequence[FrameParts], iterations: int = 8):
         h = fit_hinge(np.array(tips), np.array(dirs))
         if not np.isfinite(h).all():
             return flips, h, float("nan")
-        new = [_FLIPS[int(np.argmin(_line_distance(h, ls)))] if ls else f
-               for ls, f in zip(lines, flips, strict=True)]
+        new = [_best_reading(h, ls, p.pin_found) if ls else f
+               for ls, f, p in zip(lines, flips, parts, strict=True)]
         if new == flips:
             break
         flips = new
-    # the mirror images of the solution: take the hinge anterior and dorsal
-    gx, gz = (1 if h[0] >= 0 else -1), (1 if h[2] >= 0 else -1)
+    # the mirror images of the solution: take the hinge anterior and dorsal (a pin, which is
+    # dorsal, already fixed the dorsal side of its frames)
+    pinned = any(p.pin_found for p in parts)
+    gx, gz = (1 if h[0] >= 0 else -1), (1 if h[2] >= 0 or pinned else -1)
     flips = [(sx * gx, sz * gz) for sx, sz in flips]
     h = h * [gx, 1, gz]
     seen = [ls for ls in lines if ls]
-    agree = float(np.mean([_FLIPS[int(np.argmin(_line_distance(h, ls)))] == f
-                           for ls, f in zip(lines, flips, strict=True) if ls])) if seen \
-        else float("nan")
+    agree = float(np.mean([_best_reading(h, ls, p.pin_found) == f
+                           for ls, f, p in zip(lines, flips, parts, strict=True) if ls])) \
+        if seen else float("nan")
     return flips, h, agree
+
+
+def _best_reading(h: np.ndarray, lines, pinned: bool) -> tuple[int, int]:
+    """The reading whose wings pass nearest the hinge (with a pin, the dorsal side is the
+    pin's: only the axis may turn)."""
+    cost = _line_distance(h, lines)
+    if pinned:
+        cost[[2, 3]] = np.inf
+    return _FLIPS[int(np.argmin(cost))]
 
 
 def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray:

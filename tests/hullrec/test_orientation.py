@@ -95,3 +95,19 @@ def test_continuity_survives_a_bad_frame(rng):
     out = _orient_axes(raw, vote, max_gap=8)
     good = np.r_[0:20, 22:n]
     assert np.all(np.sum(out[good] * axis[good], 1) > 0.99)
+
+
+def test_a_pin_fixes_the_dorsal_side(rng):
+    """With a pin in the frames the readings never turn the dorsal side over, even when the
+    wings alone would prefer it (here: hinges a little below the centroid)."""
+    hinge = np.array([0.5, 0.3, -0.05])
+    parts = []
+    for _ in range(12):
+        rot = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        phi = rng.uniform(0.3, 2.8)
+        tip = hinge + 2.5 * np.array([np.cos(phi) * 0.7, np.sin(phi), -0.7 * np.cos(phi)])
+        tip = tip + rng.normal(0, 0.05, 3)
+        p = _parts(rot, np.zeros(3), hinge, (tip, tip * [1, -1, 1]), pin=True)
+        parts.append(flip_parts(p, int(rng.choice([-1, 1])), 1))
+    flips, _h, _ = orient_frames(parts)
+    assert all(sz == 1 for _sx, sz in flips)
