@@ -97,6 +97,26 @@ def test_a_short_clean_movie_is_measured(tmp_path):
     assert (table.fit_score.dropna() >= 0.75).mean() > 0.95
 
 
+@pytest.mark.slow
+def test_a_fly_of_the_family_without_a_pin(tmp_path):
+    """Draw 3 of ``bench/generalization.py`` (``--vary 3``: another body, planform, hinges and
+    rig, no pin, no legs): roll from the wings' plane of symmetry, head and tail from the
+    hinges. Wing pitch is not yet within its floor on such draws (the back-stroke reversal,
+    where the two wings meet, is read wrongly for a few frames), so it is not asserted."""
+    movie = tmp_path / "vary03"
+    generate_movie(movie, GenerateOptions(scenario="pitch-down", seed=3, vary=3),
+                   progress=False)
+    res = process_movie(movie, tmp_path / "out")
+    table = pd.read_csv(res.out_dir / "kinematics.csv")
+    acc = accuracy(table, pd.read_csv(movie / "truth.csv"))
+    assert acc["reversed_fraction"] == 0.0
+    failed = {k: round(acc[k], 2) for k, f in ACCURACY_FLOORS.items()
+              if k != "wing_pitch_deg" and not acc[k] <= f}
+    assert not failed
+    info = json.loads((res.out_dir / "reconstruction.json").read_text())
+    assert info["pin"]["used"] is False
+
+
 def test_fly_out_of_view_gives_nan_rows(tmp_path):
     movie = tmp_path / "gone"
     movie.mkdir()
