@@ -111,8 +111,37 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
                          f"({', '.join(sorted(set(status)))})")
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges)
     kin = self_check(kin, rec, movie, parts, template_points, progress=progress)
+    kin = _flag_orientation(kin)
     t3 = time.perf_counter()
     return kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1, "self_check": t3 - t2}
+
+
+def orientation_check(hinges: dict) -> dict:
+    """Whether the movie's body frame agrees with anatomy: wing hinges lie on the thorax,
+    anterior (``x_b`` > 0) and dorsal (``z_b`` > 0) of the body centroid. Both hinges found
+    on the other side mean the cues disagreed: head and tail, or the dorsal side, may be
+    reversed for the whole movie (which the self-check cannot see)."""
+    h = np.array([np.asarray(hinges[s], float) for s in ("left", "right")])
+    doubts = []
+    if np.all(h[:, 0] < 0):
+        doubts.append("the wing hinges lie posterior of the body centroid: head and tail may "
+                      "be reversed")
+    if np.all(h[:, 2] < 0):
+        doubts.append("the wing hinges lie ventral of the body centroid: the fly may be read "
+                      "upside down (roll and wing angles wrong)")
+    return {"trusted": not doubts, "reason": "; ".join(doubts) or None,
+            "hinges_anterior_mm": [round(float(v), 4) for v in h[:, 0]],
+            "hinges_dorsal_mm": [round(float(v), 4) for v in h[:, 2]]}
+
+
+def _flag_orientation(kin: Kinematics) -> Kinematics:
+    """Every measured frame ``suspect`` when the movie's orientation is doubtful."""
+    check = orientation_check(kin.hinges)
+    if check["trusted"]:
+        return kin
+    log.warning("orientation doubtful: %s", check["reason"])
+    return replace(kin, quality={k: np.where(q == "measured", "suspect", q)
+                                 for k, q in kin.quality.items()})
 
 
 def self_check(kin: Kinematics, rec: FrameReconstructor, movie: Movie, parts,
@@ -291,7 +320,8 @@ def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
                             np.column_stack(kin.wings["right"]), extra)
 
 
-def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: str) -> None:
+def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: str,
+             orientation: dict | None = None) -> None:
     """Analysis and report of a movie's fresh kinematics (failures leave a reason)."""
     import pandas as pd
 
@@ -299,6 +329,8 @@ def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: st
 
     kin_csv = str(out.with_name(name) / "kinematics.csv")  # its final place
     base = {"kinematics": kin_csv, "fps": fps, "onset_frame": onset, "pulse_ms": pulse_ms}
+    if orientation is not None:
+        base["orientation"] = orientation
     try:
         wb, summary = analyze_table(table, fps, onset, name=kin_csv)
     except InputError as exc:
@@ -354,6 +386,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                 "missing_frames": missing,
                 "self_check": self_check_summary(table, rec.names),
                 "pin": rec.pin_check,
+                "orientation": orientation_check(kin.hinges),
                 "hinges_body_mm": {k: np.round(v, 4).tolist() for k, v in kin.hinges.items()},
                 "wing_span_mm": {k: round(v, 4) for k, v in kin.span_mm.items()},
                 "segmentation": {nm: s.to_dict() for nm, s in zip(rec.names, rec.segmenters,
@@ -369,7 +402,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
         atomic_write_text(stage / "kinematics.csv",
                           table.to_csv(index=False, float_format="%.6g"))
         _analyse(table, stage, movie.fps, movie.info.onset_frame, movie.info.pulse_ms,
-                 movie.name)
+                 movie.name, orientation=info["orientation"])
         atomic_write_text(stage / MARKER, json.dumps(info, indent=2) + "\n")  # last
         _swap_in(stage, out)
     except BaseException:

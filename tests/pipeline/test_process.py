@@ -7,6 +7,7 @@ generated 256 × 256 movie and the five scenarios at full size.
 
 import json
 import tomllib
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -196,3 +197,25 @@ def test_carve_equals_exhaustive_carve_on_a_fly():
             a = {tuple(x) for x in np.round(hull.points, 5)}
             b = {tuple(x) for x in np.round(naive, 5)}
             assert a == b and len(a) > 3000
+
+
+def test_an_upside_down_reading_is_flagged():
+    """The cues disagree when the hinges come out ventral or posterior of the centroid (a
+    movie read upside down or head to tail): the movie is flagged, every frame suspect."""
+    from hullrec.track import Kinematics
+    from pipeline.process import _flag_orientation, orientation_check
+
+    good = {"left": [0.5, 0.3, 0.4], "right": [0.5, -0.3, 0.4]}
+    assert orientation_check(good)["trusted"]
+    down = orientation_check({"left": [0.5, 0.3, -0.4], "right": [0.5, -0.3, -0.2]})
+    assert not down["trusted"] and "upside down" in down["reason"]
+    back = orientation_check({"left": [-0.5, 0.3, 0.4], "right": [-0.4, -0.3, 0.4]})
+    assert not back["trusted"] and "head and tail" in back["reason"]
+    assert orientation_check({"left": [0.5, 0.3, -0.1], "right": [0.5, -0.3, 0.1]})["trusted"]
+    q = np.array(["measured", "filled", "missing"])
+    kin = Kinematics(np.zeros((3, 3)), *np.zeros((3, 3)), {}, {"body": q, "left": q,
+                     "right": q}, {}, {"left": np.array([0.5, 0.3, -0.4]),
+                                       "right": np.array([0.5, -0.3, -0.4])}, {}, {})
+    flagged = _flag_orientation(kin)
+    assert list(flagged.quality["body"]) == ["suspect", "filled", "missing"]
+    assert list(_flag_orientation(replace(kin, hinges=good)).quality["left"]) == list(q)
