@@ -23,21 +23,18 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from hullrec.angles import body_angles, body_rotation
 from pipeline.analysis import analyze_table
 from pipeline.analysis.files import attribute_path
 from pipeline.analysis.sinusoid import fit_sinusoid
 from pipeline.analysis.summary import attribute_table, write_analysis
 from pipeline.report import fig5_statistics, write_experiment_report
 from pipeline.sim import dynamics as dyn
-from pipeline.sim.scenarios import SCENARIOS, flight_config, flight_states
-from pipeline.tables import kinematics_table
+from pipeline.sim import scenarios
 
 ROOT = Path(__file__).resolve().parents[1]
 FPS = 8000.0
@@ -46,18 +43,8 @@ FPS = 8000.0
 def flight_kinematics(controller: dyn.Controller, accel: float, *, frames: int = 440,
                       pre_ms: float = 10.0, phase_deg: float = 0.0):
     """Exact kinematics table and onset frame of a simulated pitch perturbation."""
-    sc = replace(SCENARIOS["pitch-up"], pre_ms=pre_ms)
-    cfg = flight_config(sc, fps=FPS, frames=frames, controller=controller)
-    cfg = replace(cfg, stroke=replace(cfg.stroke, phase_deg=phase_deg),
-                  pulse=replace(cfg.pulse, accel_rad_s2=accel))
-    r = dyn.simulate(cfg)
-    onset = round(pre_ms * 1e-3 * FPS)
-    idx = np.arange(frames)
-    st = flight_states(r, (idx - onset) / FPS, sc, np.zeros(3))
-    body = np.column_stack(body_angles(body_rotation(*st.body.T)))
-    table = kinematics_table(idx, FPS, onset, st.position, body, st.left, st.right,
-                             {"body_pitch_continuous_deg": np.degrees(st.body[:, 1])})
-    return table, onset
+    return scenarios.flight_kinematics(controller, accel, fps=FPS, frames=frames,
+                                       pre_ms=pre_ms, phase_deg=phase_deg)
 
 
 def _shares(a) -> str:

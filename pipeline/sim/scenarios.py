@@ -14,8 +14,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from hullrec.angles import body_rotation
+from hullrec.angles import body_angles, body_rotation
 
+from ..tables import kinematics_table
 from .dynamics import Controller, FlightConfig, FlightResult, Pulse, simulate
 from .flymodel import FlyState
 
@@ -23,6 +24,7 @@ __all__ = [
     "SCENARIOS",
     "FlightStates",
     "Scenario",
+    "flight_kinematics",
     "flight_states",
     "max_deflection",
     "pulse_for_deflection",
@@ -186,3 +188,31 @@ def flight_config(scenario: Scenario, *, fps: float, frames: int, controller: Co
     return FlightConfig(controller=ctrl, settle_controller=replace(ctrl, limit_deg=None),
                         pulse=Pulse(0.0, 0.0, pulse_ms), settle_ms=pre + settle_ms,
                         end_ms=end, fps=fps, **kwargs)
+
+
+def flight_kinematics(controller: Controller, accel: float, *, fps: float = 8000.0,
+                      frames: int = 440, pre_ms: float = 10.0, phase_deg: float = 0.0):
+    """Exact kinematics table of a simulated pitch perturbation, without rendering a movie.
+
+    The ``pitch-up`` scenario's flight with a given pulse (rad/s², starting at the onset)
+    and wingbeat phase at the onset (deg), as ``kinematics.csv`` columns plus
+    ``body_pitch_continuous_deg``.
+
+    Returns
+    -------
+    table : pandas.DataFrame
+    onset : int
+        The onset frame.
+    """
+    sc = replace(SCENARIOS["pitch-up"], pre_ms=pre_ms)
+    cfg = flight_config(sc, fps=fps, frames=frames, controller=controller)
+    cfg = replace(cfg, stroke=replace(cfg.stroke, phase_deg=phase_deg),
+                  pulse=replace(cfg.pulse, accel_rad_s2=accel))
+    r = simulate(cfg)
+    onset = round(pre_ms * 1e-3 * fps)
+    idx = np.arange(frames)
+    st = flight_states(r, (idx - onset) / fps, sc, np.zeros(3))
+    body = np.column_stack(body_angles(body_rotation(*st.body.T)))
+    table = kinematics_table(idx, fps, onset, st.position, body, st.left, st.right,
+                             {"body_pitch_continuous_deg": np.degrees(st.body[:, 1])})
+    return table, onset

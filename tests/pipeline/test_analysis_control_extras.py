@@ -401,21 +401,10 @@ def test_reports_carry_the_new_analyses(movie_out):
 
 def _flight(controller, accel, phase_deg, frames=440, pre_ms=10.0, fps=8000.0):
     """Exact kinematics table (and onset frame) of a simulated pitch perturbation."""
-    from hullrec.angles import body_angles, body_rotation
-    from pipeline.sim.scenarios import SCENARIOS, flight_config, flight_states
-    from pipeline.tables import kinematics_table
+    from pipeline.sim.scenarios import flight_kinematics
 
-    sc = replace(SCENARIOS["pitch-up"], pre_ms=pre_ms)
-    cfg = flight_config(sc, fps=fps, frames=frames, controller=controller)
-    cfg = replace(cfg, stroke=replace(cfg.stroke, phase_deg=phase_deg),
-                  pulse=replace(cfg.pulse, accel_rad_s2=accel))
-    r = dyn.simulate(cfg)
-    onset = round(pre_ms * 1e-3 * fps)
-    idx = np.arange(frames)
-    st = flight_states(r, (idx - onset) / fps, sc, np.zeros(3))
-    body = np.column_stack(body_angles(body_rotation(*st.body.T)))
-    return kinematics_table(idx, fps, onset, st.position, body, st.left, st.right,
-                            {"body_pitch_continuous_deg": np.degrees(st.body[:, 1])}), onset
+    return flight_kinematics(controller, accel, fps=fps, frames=frames, pre_ms=pre_ms,
+                             phase_deg=phase_deg)
 
 
 @pytest.mark.slow
