@@ -78,6 +78,7 @@ def test_front_stroke_angle_is_read_at_its_flip():
     np.testing.assert_allclose(beats.phi_back["mean"], 170.0, atol=0.05)
 
 
+@pytest.mark.slow
 def test_closed_loop_on_truth_with_other_gains(tmp_path):
     # a fly with gains far from the paper's means; only its truth.csv is used (tiny images,
     # a pulse given rather than searched for)

@@ -103,6 +103,7 @@ def test_fig7_other_controllers_fail(fig7):
         assert correction_metrics(fig7[kind])["altitude_change_mm"] < -50  # falls
 
 
+@pytest.mark.slow
 def test_large_perturbation_with_saturation():
     ctrl = Controller("pi", limit_deg=30.0)
     cfg = FlightConfig(controller=ctrl, settle_ms=30, end_ms=150, pulse=Pulse(0, 0, 5))

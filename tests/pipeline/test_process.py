@@ -2,7 +2,8 @@
 
 The default set checks the bundled sample movie as ``hullrec process`` made it (one run,
 shared with the other tests: ``sample_outputs`` in tests/conftest.py); ``-m slow`` adds a
-generated 256 × 256 movie and the five scenarios at full size.
+generated 256 × 256 movie, the five scenarios at full size, a noise-free short movie, a fly of
+the ``--vary`` family without a pin, a fly leaving the view and the exhaustive carve.
 """
 
 import json
@@ -118,6 +119,7 @@ def test_a_fly_of_the_family_without_a_pin(tmp_path):
     assert info["pin"]["used"] is False
 
 
+@pytest.mark.slow
 def test_fly_out_of_view_gives_nan_rows(tmp_path):
     movie = tmp_path / "gone"
     movie.mkdir()
@@ -178,6 +180,7 @@ def test_scenarios_full_size(scenario, tmp_path):
     _check_accuracy(pd.read_csv(res.out_dir / "kinematics.csv"), movie)
 
 
+@pytest.mark.slow
 def test_carve_equals_exhaustive_carve_on_a_fly():
     """Thin wings included: the coarse-to-fine carve loses no voxel of the exhaustive one."""
     import hullrec.carve as hc
