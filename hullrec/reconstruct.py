@@ -535,11 +535,14 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
     recon = FrameReconstructor(projections=p, R_up=r_up, segmenters=tuple(segs), config=cfg,
                                names=calibration.names)
     frame_sets = [[stacks[c][i] for c in range(len(segs))] for i in range(len(idx))]
-    first = [recon(fs, symmetry=True) for fs in frame_sets]
+    step = max(1, len(idx) // cfg.hinge_frames)
+    first = [recon(fs, symmetry=True, keep_silhouettes=i % step == 0)
+             for i, fs in enumerate(frame_sets)]
     check = check_pin([r.parts for r in first if r.status == "ok"])
     recon = replace(recon, use_pin=check["used"], pin_check=check)
-    step = max(1, len(idx) // cfg.hinge_frames)
-    samples = [recon(frame_sets[i], keep_silhouettes=True) for i in range(0, len(idx), step)]
+    # the hinge frames as already reconstructed, unless the pin check changed the reading
+    samples = [first[i] if recon.use_pin else recon(frame_sets[i], keep_silhouettes=True)
+               for i in range(0, len(idx), step)]
     samples = [r for r in samples if r.status == "ok"]
     return replace(recon, hinges=fit_hinges(recon, samples))
 
