@@ -6,8 +6,8 @@ Per frame (pure geometry, lab frame, mm):
   centroid, and long axis from the 2D silhouettes' axes (:func:`silhouette_axis`; head and
   tail are resolved over time, in :mod:`hullrec.track`);
 - **pin**: voxels inside every dark silhouette but not the body, away from the body surface;
-  the largest connected group. It lies in the sagittal plane on the dorsal side, which gives
-  the body's roll;
+  the largest connected group, when it is a rod (:func:`elongation`; a compact dark group is
+  no pin). It lies in the sagittal plane on the dorsal side, which gives the body's roll;
 - **wings**: the remaining voxels, away from the body and pin, split by the sagittal plane
   (spanned by the long axis and the pin's direction; without a pin, or when the movie's
   pin turned out not to be one, the plane about which the wing voxels are most nearly mirror
@@ -33,8 +33,8 @@ from scipy.spatial import cKDTree
 from .carve import Hull
 from .segment import pin_pixels
 
-__all__ = ["FrameParts", "WingPart", "measure_parts", "silhouette_axis", "silhouette_pin",
-           "symmetry_normal"]
+__all__ = ["FrameParts", "WingPart", "elongation", "measure_parts", "silhouette_axis",
+           "silhouette_pin", "symmetry_normal"]
 
 NAN3 = np.full(3, np.nan)
 
@@ -342,11 +342,20 @@ def symmetry_normal(points: np.ndarray, axis: np.ndarray, *, max_points: int = 4
     return np.cos(psi) * e1 + np.sin(psi) * e2
 
 
+def elongation(points: np.ndarray) -> float:
+    """Ratio of the largest to the second principal spread (standard deviation) of a point
+    cloud ``(n, 3)``: 1 for a ball, large for a rod."""
+    q = points - points.mean(0)
+    w = np.linalg.eigvalsh(q.T @ q)
+    return float(np.sqrt(w[2] / w[1])) if w[1] > 0 else float("inf")
+
+
 def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
                   pin_direction: np.ndarray | None = None, use_pin: bool = True,
                   symmetry: bool = False, near_voxels: int = 2,
                   min_body_voxels: int = 50,
                   min_pin_voxels: int = 12, min_wing_voxels: int = 30,
+                  min_pin_elongation: float = 3.0,
                   tip_fraction: float = 0.03, keep_points: bool = False,
                   hull_chord: bool = True) -> FrameParts:
     """Body, pin and wings of one hull (see the module notes).
@@ -370,6 +379,11 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
         Voxels within this distance of the body (or pin) belong to neither wing.
     min_body_voxels, min_pin_voxels, min_wing_voxels : int
         Below these counts a part is not measured.
+    min_pin_elongation : float
+        A pin is a rod: the dark group off the body is the pin only when its longest
+        principal spread is at least this many times the next one (a rod ``L`` long and
+        ``w`` thick gives about ``1.15 L / w``; a head cut off at its neck, or a blob, about
+        1-2). A compact group is still kept out of the wings.
     tip_fraction : float
         Fraction of a wing's voxels, the farthest from the body centroid, averaged for the tip.
     keep_points : bool
@@ -399,10 +413,12 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     if len(pin_sel) >= min_pin_voxels:
         pin_sel = pin_sel[_largest_group(hull.index[pin_sel])]
     pin_pts, pin_idx = hull.points[pin_sel], hull.index[pin_sel]
-    pin_found = len(pin_pts) >= min_pin_voxels
-    # wing voxels seen against the body in every view are dark too: only the pin is left out
+    dark_group = len(pin_pts) >= min_pin_voxels
+    pin_found = dark_group and elongation(pin_pts) >= min_pin_elongation
+    # wing voxels seen against the body in every view are dark too: only the largest dark
+    # group (the pin, or a compact dark piece that is no wing either) is left out
     wing_sel = rest & ~near_body
-    if pin_found:
+    if dark_group:
         wing_sel[pin_sel] = False
         wing_sel &= ~_near(hull.index, pin_idx, hull.shape, near_voxels)
     wpts = hull.points[wing_sel]
@@ -433,11 +449,19 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
         return FrameParts(centroid, axis, NAN3, NAN3, False, len(bpts), 0,
                           WingPart.missing(len(wpts)), WingPart.missing(0))
 
+    widx = hull.index[wing_sel]
+
     def split(normal):
         side = d @ normal
-        return [_wing(wpts[sel], centroid, tip_fraction=tip_fraction,
-                      min_count=min_wing_voxels, keep_points=keep_points,
-                      hull_chord=hull_chord) for sel in (side > 0, side <= 0)]
+        out = []
+        for sel in (side > 0, side <= 0):
+            # the wing is one connected piece; a leg (or a ghost of the carving) is apart
+            sel = np.flatnonzero(sel)
+            sel = sel[_largest_group(widx[sel], min_share=0.3)]
+            out.append(_wing(wpts[sel], centroid, tip_fraction=tip_fraction,
+                             min_count=min_wing_voxels, keep_points=keep_points,
+                             hull_chord=hull_chord))
+        return out
 
     parts = split(normal)
     if not (pin_found and use_pin):

@@ -14,7 +14,10 @@ camera's bit depth do not matter:
   *dark* silhouette pixels above the midpoint of the contrast of two overlapping wings and
   that of the body (body and pin without the translucent wings, even where wings overlap),
   and the *body* silhouette is the dark one opened by a disk wider than the pin, so that the
-  pin is not part of the body.
+  pin is not part of the body. What the opening removed and is not thin (a small head on a
+  narrow neck, a rounded abdomen tip: a piece about as wide as it is long) is put back, so
+  that the disk's size, fixed in millimetres, does not decide how much of a small fly's body
+  is body.
 
 Images are 2D arrays, ``(height, width)``, row 0 at the top.
 """
@@ -37,6 +40,7 @@ __all__ = [
     "pin_pixels",
     "pool_wing_levels",
     "remove_legs",
+    "restore_compact",
     "segment",
     "thin_parts",
 ]
@@ -382,14 +386,53 @@ def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
     dark = (win < g * seg._dark[r0:r1, c0:c1]).astype(np.uint8)
     full = _fill_holes(_clean(full))
     dark = _fill_holes(dark) & full  # specks were cleaned from ``full``
-    body = cv2.morphologyEx(dark, cv2.MORPH_OPEN, _disk(seg.open_px)) if seg.open_px > 1 \
-        else dark
+    body = restore_compact(dark, cv2.morphologyEx(dark, cv2.MORPH_OPEN, _disk(seg.open_px)),
+                           seg.open_px) if seg.open_px > 1 else dark
     out = []
     for m in (full, dark, body):
         z = np.zeros(frame.shape, np.uint8)
         z[r0:r1, c0:c1] = m
         out.append(z)
     return Silhouettes(*out, roi=(r0, r1, c0, c1), unknown=seg.unknown)
+
+
+def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
+                    max_thinness: float = 3.0) -> np.ndarray:
+    """The opened dark mask with the compact pieces the opening took away put back.
+
+    Each connected piece of ``dark`` outside ``opened`` is measured by its thinness,
+    ``area / (π r²)`` with ``r`` its largest inscribed radius (distance transform of the piece):
+    1 for a disk, the aspect ratio for an ellipse, ``4 L / (π w)`` for a bar ``L`` long and
+    ``w`` wide. A pin or a leg is a bar several times longer than wide; a head carried on a
+    narrow neck, or a rounded end the disk could not fit into, is not. Pieces with thinness
+    below ``max_thinness`` and an inscribed radius of at least ``max(2, open_px / 4)`` pixels
+    (not the slivers an opening shaves off every corner) go back into the body.
+
+    Parameters
+    ----------
+    dark, opened : numpy.ndarray of uint8 0/1, shape (H, W)
+        The dark silhouette and its opening.
+    open_px : int
+        Diameter (pixels) of the opening disk.
+    max_thinness : float
+
+    Returns
+    -------
+    numpy.ndarray of uint8 0/1, shape (H, W)
+    """
+    residue = dark & (1 - opened)
+    n, labels, stats, _ = cv2.connectedComponentsWithStats(residue, connectivity=8)
+    if n <= 1:
+        return opened
+    dist = cv2.distanceTransform(residue, cv2.DIST_L2, 3)
+    r = np.zeros(n)
+    np.maximum.at(r, labels.ravel(), dist.ravel())
+    area = stats[:, cv2.CC_STAT_AREA].astype(float)
+    keep = (r >= max(2.0, open_px / 4)) & (area < max_thinness * np.pi * r ** 2)
+    keep[0] = False
+    if not keep.any():
+        return opened
+    return opened | keep.astype(np.uint8)[labels]
 
 
 def thin_parts(sil: Silhouettes, margin_px: int):

@@ -1,11 +1,12 @@
-"""Parts and the wing fit: neighbourhoods of voxels, a rendered wing's rotation and span."""
+"""Parts and the wing fit: neighbourhoods of voxels, a rendered wing's rotation and span, what
+is a pin."""
 
 import numpy as np
 import pytest
 
 from calibration.synthetic import lab_rig
-from hullrec.carve import projection_matrices
-from hullrec.parts import _near
+from hullrec.carve import Hull, projection_matrices
+from hullrec.parts import _near, elongation, measure_parts
 from hullrec.segment import estimate_background, fit_segmenter, segment
 from hullrec.wingfit import fit_chords, fit_wing
 from pipeline.sim.flymodel import FlyModel, FlyState
@@ -81,3 +82,43 @@ def test_wing_span_moves_back_onto_the_wing(phi, eta):
     # with no shift allowed the span is the one given
     tip, found = fit_wing(p, full, dark, hinge, start, max_shift_mm=0.0)
     np.testing.assert_array_equal(tip, start)
+
+
+def test_elongation_tells_a_rod_from_a_ball(rng):
+    ball = rng.normal(0, 0.1, (500, 3))
+    rod = np.column_stack([rng.uniform(0, 1.0, 500), rng.normal(0, 0.03, (500, 2))])
+    assert elongation(ball) < 1.5
+    assert elongation(rod) > 5
+
+
+def _voxel_fly(pin_shape: str):
+    """A voxel fly (0.02 mm grid): an ellipsoid body, two flat wings, and a dark piece off the
+    body's back that is either a rod (a pin) or a ball (a head cut off at its neck)."""
+    vox = 0.02
+    g = np.mgrid[-60:61, -75:76, -20:61].reshape(3, -1).T
+    x, y, z = (g * vox).T
+    body = (x / 1.0) ** 2 + (y / 0.35) ** 2 + (z / 0.35) ** 2 <= 1
+    wing = (np.abs(z - 0.3) <= 0.02) & (np.abs(y) >= 0.5) & (np.abs(y) <= 1.4) & \
+        (np.abs(x - 0.1) <= 0.25)
+    if pin_shape == "rod":
+        extra = (x ** 2 + y ** 2 <= 0.05 ** 2) & (z >= 0.45) & (z <= 1.2)
+    else:
+        extra = x ** 2 + y ** 2 + (z - 0.62) ** 2 <= 0.16 ** 2
+    keep = body | wing | extra
+    idx = g[keep]
+    idx = idx - idx.min(0)
+    return Hull(points=g[keep] * vox, index=idx.astype(np.int32), origin=np.zeros(3),
+                voxel_mm=vox, shape=tuple(int(v) for v in idx.max(0) + 1),
+                dark=(body | extra)[keep], body=body[keep])
+
+
+def test_only_a_rod_is_a_pin():
+    """The dark group off the body gives the roll only when it is a rod; a compact one is
+    no pin (and no wing either)."""
+    rod = measure_parts(_voxel_fly("rod"))
+    assert rod.pin_found
+    np.testing.assert_allclose(rod.dorsal, [0, 0, 1], atol=0.02)
+    ball = measure_parts(_voxel_fly("ball"))
+    assert not ball.pin_found
+    for w in (ball.a, ball.b):  # the ball joined neither wing
+        assert np.isfinite(w.tip).all() and abs(w.tip[2] - 0.3) < 0.05

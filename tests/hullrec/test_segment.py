@@ -11,6 +11,7 @@ from hullrec.segment import (
     pin_pixels,
     pool_wing_levels,
     remove_legs,
+    restore_compact,
     segment,
 )
 
@@ -170,3 +171,23 @@ def test_wing_level_survives_overlap_and_edges(rng):
         # two wings over each other stay out of the dark silhouette, the body is in it
         assert overlap < s.dark_contrast < 0.88
         assert s.full_contrast == pytest.approx(0.5 * s.wing_contrast, abs=1e-9)
+
+
+def test_a_small_head_stays_body_while_the_pin_does_not():
+    """A head about as wide as the opening disk, on a narrow neck, is put back after the
+    opening; the pin (a bar as thick as the head's radius, far longer) is not."""
+    h, w = 120, 160
+    yy, xx = np.mgrid[0:h, 0:w]
+    thorax = ((xx - 70) / 16) ** 2 + ((yy - 60) / 9) ** 2 <= 1
+    head = (xx - 93) ** 2 + (yy - 60) ** 2 <= 3.6 ** 2
+    neck = (np.abs(yy - 60) <= 1) & (xx >= 84) & (xx <= 90)
+    pin = np.zeros((h, w), np.uint8)
+    cv2.line(pin, (68, 52), (60, 12), 1, 3)
+    dark = (thorax | head | neck | pin.astype(bool)).astype(np.uint8)
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))
+    opened = cv2.morphologyEx(dark, cv2.MORPH_OPEN, disk)
+    assert not opened[head].any()  # the opening alone loses the head
+    body = restore_compact(dark, opened, 9)
+    assert body[head].all()
+    assert not body[15:40, 55:70].any()  # the pin stays out
+    assert (body >= opened).all() and (body <= dark).all()
