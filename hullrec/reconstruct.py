@@ -37,6 +37,7 @@ __all__ = [
     "body_rotation_of",
     "check_pin",
     "fit_hinges",
+    "fit_planform",
     "fit_reconstructor",
     "flip_parts",
     "folded_lines",
@@ -127,6 +128,9 @@ class FrameReconstructor:
         movie's thin dark part is not in the fly's plane of symmetry (no pin: a leg).
     pin_check : dict, optional
         What decided ``use_pin`` (:func:`check_pin`).
+    planform : (float, float), optional
+        The movie's wing planform, ``(chord_ratio, leading_edge_fraction)``, measured by
+        :func:`fit_planform`; default the configuration's starting values.
     """
 
     projections: np.ndarray
@@ -137,6 +141,14 @@ class FrameReconstructor:
     hinges: dict | None = None
     use_pin: bool = True
     pin_check: dict | None = None
+    planform: tuple[float, float] | None = None
+
+    @property
+    def wing_planform(self) -> tuple[float, float]:
+        """``(chord_ratio, leading_edge_fraction)`` of the wing model in use."""
+        if self.planform is not None:
+            return self.planform
+        return self.config.chord_ratio, self.config.leading_edge_fraction
 
     def silhouettes(self, frames, centre) -> list[Silhouettes]:
         cfg = self.config
@@ -254,9 +266,9 @@ class FrameReconstructor:
             hinge, tip = ends[key]
             # the hull's tip (its farthest voxels, averaged) falls short of the wing's end
             tip = hinge + self.config.tip_extension * (tip - hinge)
+            chord_ratio, lead = self.wing_planform
             moved, found = fit_wing(self.projections, full, dark, hinge, tip,
-                                    chord_ratio=self.config.chord_ratio,
-                                    leading_edge_fraction=self.config.leading_edge_fraction,
+                                    chord_ratio=chord_ratio, leading_edge_fraction=lead,
                                     other=ends.get(other), n=2,
                                     max_shift_mm=self.config.span_shift_mm)
             if found:
@@ -435,14 +447,9 @@ def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray
     return h
 
 
-def fit_hinges(recon: FrameReconstructor, samples: list) -> dict:
-    """Wing hinges in body coordinates from sampled frame sets.
-
-    First each frame's reading of head and tail and of the dorsal side, and the point nearest
-    to all the hull's span lines (tip along the wing's axis), jointly (:func:`orient_frames`);
-    then a coordinate search that maximises how well the wing model, turned about the span from that
-    hinge to the hull tip, fits the silhouettes (:func:`hullrec.wingfit.fit_chord`).
-    """
+def _wing_items(samples: list) -> dict:
+    """Each side's sampled wings, read consistently (:func:`orient_frames`):
+    ``(centroid, body rotation, wing part, silhouettes)`` per frame."""
     flips, _h, _agree = orient_frames([r.parts for r in samples])
     samples = [replace(r, parts=flip_parts(r.parts, *f)) for r, f in zip(samples, flips,
                                                                          strict=True)]
@@ -458,33 +465,113 @@ def fit_hinges(recon: FrameReconstructor, samples: list) -> dict:
             if side is None or not np.isfinite(w.tip).all():
                 continue
             per_side[side].append((p.centroid, rot, w, r.silhouettes))
-    hinges = {}
     for side, items in per_side.items():
         if len(items) < 3:
             raise BackgroundError(f"the {side} wing was found in too few frames "
                                   f"({len(items)}) to locate its hinge")
-        tips = np.array([rot.T @ (w.tip - c) for c, rot, w, _ in items])
-        dirs = np.array([rot.T @ w.axis for c, rot, w, _ in items])
-        h0 = fit_hinge(tips, dirs)
-        if not np.isfinite(h0).all():
-            h0 = np.median([rot.T @ (w.root - c) for c, rot, w, _ in items], axis=0)
-        cfg = recon.config
+    return per_side
 
-        def score(h, items=items, cfg=cfg):
-            total = 0.0
-            for c, rot, w, sil in items:
-                hinge = c + rot @ h  # the model wing as in FrameReconstructor.fit_wings
-                tip = hinge + cfg.tip_extension * (w.tip - hinge)
-                _, sc = fit_chord(recon.projections, [s.full for s in sil],
-                                  [s.dark for s in sil], hinge, tip,
-                                  chord_ratio=cfg.chord_ratio,
-                                  leading_edge_fraction=cfg.leading_edge_fraction,
-                                  coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)
-                total += sc
-            return total / len(items)
 
-        hinges[side] = _refine_hinge(h0, score)
+def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
+                planform: tuple[float, float]) -> float:
+    """Mean silhouette fit of the model wing of ``planform`` from the body-fixed hinge ``h``
+    (as in :meth:`FrameReconstructor.fit_wings`, rotation fitted per frame)."""
+    cfg = recon.config
+    total = 0.0
+    for c, rot, w, sil in items:
+        hinge = c + rot @ h
+        tip = hinge + cfg.tip_extension * (w.tip - hinge)
+        _, sc = fit_chord(recon.projections, [s.full for s in sil], [s.dark for s in sil],
+                          hinge, tip, chord_ratio=planform[0],
+                          leading_edge_fraction=planform[1],
+                          coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)
+        total += sc
+    return total / len(items)
+
+
+def fit_hinges(recon: FrameReconstructor, samples: list, start: dict | None = None,
+               steps=(0.08, 0.04, 0.02)) -> dict:
+    """Wing hinges in body coordinates from sampled frame sets.
+
+    First each frame's reading of head and tail and of the dorsal side, and the point nearest
+    to all the hull's span lines (tip along the wing's axis), jointly (:func:`orient_frames`);
+    then a coordinate search that maximises how well the wing model (of
+    ``recon.wing_planform``), turned about the span from that hinge to the hull tip, fits the
+    silhouettes (:func:`hullrec.wingfit.fit_chord`). ``start`` (hinges found before) replaces
+    the span lines' estimate.
+    """
+    per_side = _wing_items(samples)
+    hinges = {}
+    for side, items in per_side.items():
+        if start is not None:
+            h0 = np.asarray(start[side], float)
+        else:
+            tips = np.array([rot.T @ (w.tip - c) for c, rot, w, _ in items])
+            dirs = np.array([rot.T @ w.axis for c, rot, w, _ in items])
+            h0 = fit_hinge(tips, dirs)
+            if not np.isfinite(h0).all():
+                h0 = np.median([rot.T @ (w.root - c) for c, rot, w, _ in items], axis=0)
+
+        def score(h, items=items):
+            return _wing_score(recon, items, h, recon.wing_planform)
+
+        hinges[side] = _refine_hinge(h0, score, steps)
     return hinges
+
+
+#: Bounds of the measured planform: chord ratio (maximum chord / span) and leading-edge share.
+PLANFORM_BOUNDS = ((0.12, 0.5), (0.0, 0.5))
+
+
+def fit_planform(recon: FrameReconstructor, samples: list, hinges: dict,
+                 steps=((0.04, 0.1), (0.02, 0.05))) -> tuple[tuple[float, float], float]:
+    """The wing planform that best explains the movie's silhouettes.
+
+    The wing model's two shape numbers, the chord ratio (maximum chord over span) and the
+    share of the chord ahead of the hinge-to-tip line, are searched one after the other
+    (coordinate search within :data:`PLANFORM_BOUNDS`, from the configuration's values) for the
+    best mean fit of both wings, each turned per frame about its span from its hinge. A share
+    ``f`` and ``1 - f`` describe the same wing turned over, so the share is kept ≤ 0.5 (the
+    leading edge is the edge nearer the hinge-to-tip line).
+
+    Returns
+    -------
+    planform : (float, float)
+        ``(chord_ratio, leading_edge_fraction)``.
+    score : float
+        The mean fit (0..1) it reaches.
+    """
+    per_side = _wing_items(samples)
+
+    def score(pf):
+        return float(np.mean([_wing_score(recon, items, hinges[side], pf)
+                              for side, items in per_side.items()]))
+
+    cfg = recon.config
+    best = (float(np.clip(cfg.chord_ratio, *PLANFORM_BOUNDS[0])),
+            float(np.clip(cfg.leading_edge_fraction, *PLANFORM_BOUNDS[1])))
+    seen = {best: score(best)}
+
+    def trial(pf):
+        pf = tuple(round(float(np.clip(v, *b)), 4) for v, b in zip(pf, PLANFORM_BOUNDS,
+                                                                   strict=True))
+        if pf not in seen:
+            seen[pf] = score(pf)
+        return pf
+
+    for step in steps:
+        moved = True
+        while moved:
+            moved = False
+            for k in (0, 1):
+                for sgn in (1, -1):
+                    pf = list(best)
+                    pf[k] += sgn * step[k]
+                    pf = trial(pf)
+                    if seen[pf] > seen[best] + 1e-4:
+                        best, moved = pf, True
+                        break
+    return best, seen[best]
 
 
 def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.ndarray]],
@@ -544,7 +631,12 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
     samples = [first[i] if recon.use_pin else recon(frame_sets[i], keep_silhouettes=True)
                for i in range(0, len(idx), step)]
     samples = [r for r in samples if r.status == "ok"]
-    return replace(recon, hinges=fit_hinges(recon, samples))
+    hinges = fit_hinges(recon, samples)
+    # the planform from the silhouettes, then the hinges again with it
+    planform, _ = fit_planform(recon, samples, hinges)
+    recon = replace(recon, planform=planform)
+    return replace(recon, hinges=fit_hinges(recon, samples, start=hinges,
+                                            steps=(0.04, 0.02)))
 
 
 def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
@@ -553,15 +645,19 @@ def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
     symmetry of the wings.
 
     A pin stands in the sagittal plane; a leg (of a fly without a pin) or a tether does not.
-    The roll from the pin is used when the pin is found in at least ``min_share`` of the
-    sampled frames and its plane is within ``max_angle_deg`` (median) of the wings' plane of
-    symmetry (:func:`hullrec.parts.symmetry_normal`).
+    A pin is glued to the notum, dorsal; legs hang under the thorax, and one near the midline
+    can lie in the sagittal plane too. The roll from the pin is used when the pin is found in
+    at least ``min_share`` of the sampled frames, its plane is within ``max_angle_deg``
+    (median) of the wings' plane of symmetry (:func:`hullrec.parts.symmetry_normal`), and the
+    wing hinges, located with the dorsal side the pin gives (:func:`orient_frames`), come out
+    dorsal of the body centroid: a "pin" on the side away from the hinges is a leg.
 
     Returns
     -------
     dict
         ``used`` (bool), ``found_share`` (of the frames), ``angle_deg`` (median, or None),
-        ``reason``.
+        ``hinge_dorsal_mm`` (the hinge's height above the centroid with the pin's dorsal
+        side, or None), ``reason``.
     """
     found = [p for p in parts if p.pin_found]
     share = len(found) / max(len(parts), 1)
@@ -570,6 +666,10 @@ def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
               for p in found if np.isfinite(p.symmetry_normal).all()
               and np.isfinite(p.sag_normal).all()]
     angle = float(np.median(angles)) if angles else None
+    height = None
+    if found:
+        h = orient_frames(found)[1]
+        height = float(h[2]) if np.isfinite(h).all() else None
     if share < min_share:
         used, why = False, f"a pin in {100 * share:.0f} % of the sampled frames only"
     elif angle is None:
@@ -577,7 +677,12 @@ def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
     elif angle > max_angle_deg:
         used, why = False, (f"the thin dark part lies {angle:.0f}° out of the plane of "
                             "symmetry: not a pin (the roll comes from the wings' symmetry)")
+    elif height is not None and height < 0:
+        used, why = False, (f"the thin dark part is on the ventral side (the wing hinges lie "
+                            f"{-height:.2f} mm below the centroid when it is taken as dorsal): "
+                            "a leg, not a pin (the roll comes from the wings' symmetry)")
     else:
         used, why = True, f"the pin, {angle:.1f}° from the plane of symmetry"
     return {"used": used, "found_share": round(share, 3),
-            "angle_deg": None if angle is None else round(angle, 2), "reason": why}
+            "angle_deg": None if angle is None else round(angle, 2),
+            "hinge_dorsal_mm": None if height is None else round(height, 4), "reason": why}

@@ -111,3 +111,23 @@ def test_a_pin_fixes_the_dorsal_side(rng):
         parts.append(flip_parts(p, int(rng.choice([-1, 1])), 1))
     flips, _h, _ = orient_frames(parts)
     assert all(sz == 1 for _sx, sz in flips)
+
+
+def test_a_leg_under_the_thorax_is_not_taken_for_a_pin(rng):
+    """A thin dark part in the plane of symmetry but on the side away from the hinges
+    (a leg near the midline) is no pin: taken as dorsal it puts the hinges below the
+    centroid."""
+    hinge = np.array([0.5, 0.3, 0.45])
+    parts = []
+    for _ in range(12):
+        rot = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        phi = rng.uniform(0.3, 2.8)
+        tip = hinge + 2.5 * np.array([np.cos(phi) * 0.7, np.sin(phi), -0.7 * np.cos(phi)])
+        parts.append(_parts(rot, np.zeros(3), hinge, (tip, tip * [1, -1, 1]), pin=True))
+    res = check_pin(parts)
+    assert res["used"] and res["hinge_dorsal_mm"] == pytest.approx(0.45, abs=1e-3)
+    # the "pin" on the ventral side: each frame's dorsal direction as the pin gives it
+    ventral = [flip_parts(p, 1, -1) for p in parts]
+    res = check_pin(ventral)
+    assert not res["used"] and "ventral" in res["reason"]
+    assert res["hinge_dorsal_mm"] == pytest.approx(-0.45, abs=1e-3)
