@@ -48,9 +48,11 @@ class ReconstructionConfig:
         camera is thin there and has few voxels, yet its tip and rotation are well measured.
     chord_ratio : float
         Maximum chord over span of the wing model used to fit the wing's rotation to the
-        silhouettes (Drosophila: 0.7 / 2.5 mm).
+        silhouettes (Drosophila: 0.7 / 2.5 mm): the starting value of the movie's own,
+        which is measured from its silhouettes (:func:`hullrec.reconstruct.fit_planform`,
+        recorded in ``reconstruction.json`` ``wing_planform``).
     leading_edge_fraction : float
-        Share of the chord ahead of the span axis in that model.
+        Share of the chord ahead of the span axis in that model: likewise a starting value.
     tip_extension : float
         The model wing reaches this factor times the hinge-to-hull-tip distance: the hull's tip
         (the mean of its farthest voxels) falls about 8 % short of the wing's end.

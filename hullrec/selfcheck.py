@@ -7,8 +7,9 @@ of the fly, which is projected into every camera and compared with that camera's
 - **body**: a template of the movie's own body, measured rather than assumed: the body voxels
   of sampled frames carried into body coordinates by the final kinematics and kept where at
   least half of the samples agree (:func:`body_template`);
-- **wings**: the reconstruction's wing model (a flat planform of ``chord_ratio`` × span with
-  ``leading_edge_fraction`` of its chord ahead of the span axis) from each hinge along the
+- **wings**: the reconstruction's wing model (a flat planform of the movie's measured chord
+  ratio × span, with its measured share of the chord ahead of the span axis,
+  :attr:`hullrec.reconstruct.FrameReconstructor.wing_planform`) from each hinge along the
   fitted span and chord, at the movie's median span.
 
 The score of a camera is the Dice coefficient (F1) ``2 |S ∩ M| / (|S| + |M|)`` between the
@@ -218,7 +219,7 @@ def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = 
                             wings={side: tuple(a[i] for a in kin.wings[side])
                                    for side in ("left", "right")},
                             hinges=kin.hinges, spans=spans, beta=beta,
-                            chord_ratio=cfg.chord_ratio,
-                            leading_edge_fraction=cfg.leading_edge_fraction)
+                            chord_ratio=recon.wing_planform[0],
+                            leading_edge_fraction=recon.wing_planform[1])
         out[i] = frame_agreement(sil, masks)
     return out
