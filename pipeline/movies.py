@@ -18,6 +18,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
+from .cinefile import read_cine_info
 from .errors import InputError
 
 __all__ = [
@@ -175,8 +176,16 @@ class CameraReader:
     fps : float or None
         The frame rate the file records, if it records one.
     first_frame : int
-        The number of the first frame: from the names of an image folder, the first image
-        number of a ``.cine`` (negative before the trigger), 0 for a video.
+        The camera's number of the first frame: from the names of an image folder, the first
+        image number of a ``.cine`` (counted from the trigger, negative before it), 0 for a
+        video.
+    exposure_us : float or None
+        The exposure the file records (µs), if it records one.
+    trigger_frame : int or None
+        The camera's number of the frame at which it was triggered, if the file records a
+        trigger: 0 for a ``.cine`` (Phantom numbers images from the trigger); None otherwise.
+    trigger_time : str or None
+        When the camera was triggered (ISO 8601 UTC), if the file says.
     """
 
     path: Path
@@ -186,6 +195,22 @@ class CameraReader:
     bit_depth: int
     fps: float | None = None
     first_frame: int = 0
+    exposure_us: float | None = None
+    trigger_frame: int | None = None
+    trigger_time: str | None = None
+
+    @property
+    def last_frame(self) -> int:
+        """The camera's number of the last frame."""
+        return self.first_frame + self.n_frames - 1
+
+    def describe(self) -> dict:
+        """What the file says about its frames, for ``reconstruction.json``: ``file``,
+        ``first_frame``, ``frames``, ``fps``, ``exposure_us``, ``bit_depth``,
+        ``trigger_time`` (None where the file does not say)."""
+        return {"file": self.path.name, "first_frame": int(self.first_frame),
+                "frames": int(self.n_frames), "fps": self.fps, "exposure_us": self.exposure_us,
+                "bit_depth": int(self.bit_depth), "trigger_time": self.trigger_time}
 
     def __len__(self) -> int:
         return self.n_frames
@@ -370,9 +395,11 @@ class CineReader(CameraReader):
     """A Phantom ``.cine`` file through pims (mono 8/16-bit and packed 10/12-bit).
 
     Phantom stores rows bottom-up; pims returns them top-down, which is the orientation used
-    here (row 0 = top of the image as the camera software shows it). ``bit_depth`` is the
-    camera's real bit depth (``RealBPP``), e.g. 12 for 12-bit data in 16-bit words. Pinned by
-    a test on a real file.
+    here (row 0 = top of the image as the camera software shows it). The header gives
+    (:func:`pipeline.cinefile.read_cine_info`) ``first_frame`` (the first image number,
+    counted from the trigger), ``fps``, ``exposure_us``, ``bit_depth`` (the camera's real bit
+    depth, ``RealBPP``: 12 for 12-bit data in 16-bit words), ``trigger_time`` and
+    ``trigger_frame`` (0). Pinned by a test on a real file.
     """
 
     def __init__(self, path: str | os.PathLike):
@@ -385,11 +412,11 @@ class CineReader(CameraReader):
             raise InputError(f"{self.path}: reading .cine needs pims "
                              "(pip install 'hullrec[cine]')") from None
         _check_cine_header(self.path)
+        header = read_cine_info(self.path)
         try:
             self._cine = _bounded_cine(pims)(str(self.path))
             self.n_frames = len(self._cine)
             w, h = self._cine.frame_shape
-            setup = self._cine.setup_fields_dict
         except Exception as exc:  # pims raises bare errors on damaged headers
             raise InputError(f"{self.path}: not a readable Phantom .cine ({exc})") from None
         if self.n_frames <= 0:
@@ -407,10 +434,16 @@ class CineReader(CameraReader):
                              f"images of {w}×{h} px, more than its {size} bytes hold)")
         self.shape = (int(h), int(w))
         self.dtype = np.dtype(self._cine.pixel_type)
-        self.bit_depth = int(setup.get("real_bpp") or 8 * self.dtype.itemsize)
-        rate = float(setup.get("frame_rate") or 0)
-        self.fps = rate if rate > 0 else None
-        self.first_frame = int(self._cine.header_dict.get("first_image_no", 0))
+        bpp = header.real_bpp
+        self.bit_depth = bpp if 0 < bpp <= 8 * self.dtype.itemsize else 8 * self.dtype.itemsize
+        self.fps = header.fps if header.fps > 0 else None
+        self.exposure_us = header.exposure_us if header.exposure_ns > 0 else None
+        self.first_frame = header.first_image_no
+        self.trigger_frame = 0
+        try:
+            self.trigger_time = header.trigger_time
+        except (OverflowError, OSError, ValueError):  # a damaged time: not worth a failure
+            self.trigger_time = None
         first = self.read(0)
         if first.ndim != 2:
             raise InputError(f"{self.path}: colour .cine files are not supported")
