@@ -112,7 +112,8 @@ def _unexpected(exc: BaseException, trace: Path) -> str:
 
 def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | None = None,
                 calibration=None, cameras=None, overwrite: bool = False,
-                progress: bool = False, export_hull: bool = False) -> MovieOutcome:
+                progress: bool = False, export_hull: bool = False,
+                max_frame_mismatch: int = 0) -> MovieOutcome:
     """Process one movie unless its outputs are complete and current; never raises for bad
     input (the outcome says what went wrong)."""
     cfg = config or ReconstructionConfig()
@@ -121,7 +122,7 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
     try:
         recover_outputs(out_root / movie.name)
         if not overwrite:
-            with open_movie(movie, calibration, cameras) as m:
+            with open_movie(movie, calibration, cameras, max_frame_mismatch) as m:
                 key = input_key(m, cfg)
             if outputs_current(out_root / movie.name, key):
                 msg = "outputs are complete and current"
@@ -131,7 +132,8 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
                         "; report.png redrawn"
                 return MovieOutcome(movie, "skipped", msg, 0.0)
         res = process_movie(movie, out_root, config=cfg, calibration=calibration,
-                            cameras=cameras, progress=progress, export_hull=export_hull)
+                            cameras=cameras, progress=progress, export_hull=export_hull,
+                            max_frame_mismatch=max_frame_mismatch)
     except (InputError, OSError) as exc:
         log.error("%s", exc)
         return MovieOutcome(movie, "failed", _first_line(exc) or type(exc).__name__,
@@ -153,7 +155,8 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
 def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
                 calibration=None, cameras=None, overwrite: bool = False,
                 progress: bool = False, export_hull: bool = False, workers: int = 1,
-                scheduler: str | None = None) -> list[MovieOutcome]:
+                scheduler: str | None = None,
+                max_frame_mismatch: int = 0) -> list[MovieOutcome]:
     """Process every movie under ``paths`` into ``out_root``; never stops at a failure.
 
     Movies whose outputs are complete and made from the same inputs and settings (a hash in
@@ -162,13 +165,15 @@ def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
     ``scheduler`` (a Dask distributed scheduler's address, e.g. ``tcp://host:8786``) on that
     cluster's workers, which must see the movies and ``out_root`` at the same paths. The outcomes
     are also written to ``OUT/batch_summary.csv``, and the results of every analysed movie
-    under ``out_root`` to ``OUT/experiment_summary.csv`` and ``.png``.
+    under ``out_root`` to ``OUT/experiment_summary.csv`` and ``.png``. ``max_frame_mismatch``:
+    frames a camera may hold beyond those all its movie's cameras hold, cropped
+    (:func:`pipeline.moviedir.open_movie`).
     """
     out_root = Path(out_root)
     movies = find_movies(paths)
     _check_output(out_root)
     kw = dict(config=config, calibration=calibration, cameras=cameras, overwrite=overwrite,
-              export_hull=export_hull)
+              export_hull=export_hull, max_frame_mismatch=max_frame_mismatch)
     if scheduler is not None:
         outcomes = _on_cluster(scheduler, movies, out_root, progress, kw)
     elif workers <= 1 or len(movies) == 1:

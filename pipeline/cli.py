@@ -400,17 +400,28 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
                    "and every camera file of a movie must be calibrated).")
 @click.option("--export-hull", is_flag=True,
               help="Also save the voxel hull of every frame (OUT/MOVIE/hull/*.npz).")
+@click.option("--max-frame-mismatch", type=click.IntRange(min=0), default=0,
+              show_default=True, metavar="N",
+              help="Frames a camera may hold beyond those every camera of its movie holds, "
+                   "at either end (its first or last frame number differing by up to N); "
+                   "they are left out, with a warning, and listed in summary.json "
+                   "(frames_cropped). 0: the cameras must agree exactly.")
 @user_errors
 def process(paths, out, calibration, config_path, overwrite, workers, scheduler, names,
-            export_hull):
-    """Reconstruct 12-DOF kinematics from movie directories (or folders of them)."""
+            export_hull, max_frame_mismatch):
+    """Reconstruct 12-DOF kinematics from movie directories (or folders of them).
+
+    kinematics.csv's frame is each camera's own frame number (from the trigger, negative
+    before it, for Phantom .cine files); t_ms is 0 at the onset: movie.toml's onset_frame,
+    else the cameras' trigger (.cine), else the first frame."""
     from .batch import process_all
     from .config import read_config
 
     cfg = read_config(config_path)
     outcomes = process_all(paths, out, config=cfg, calibration=calibration,
                            cameras=_names(names), overwrite=overwrite, progress=True,
-                           export_hull=export_hull, workers=workers, scheduler=scheduler)
+                           export_hull=export_hull, workers=workers, scheduler=scheduler,
+                           max_frame_mismatch=max_frame_mismatch)
     width = max(len(o.movie.name) for o in outcomes)
     for o in outcomes:
         click.echo(f"{o.movie.name:{width}s}  {o.status:7s}  {o.message}")
@@ -424,8 +435,8 @@ def process(paths, out, calibration, config_path, overwrite, workers, scheduler,
 @click.argument("kinematics", type=click.Path(dir_okay=False))
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), required=True,
               help="Frames per second of the movie.")
-@click.option("--onset-frame", type=click.IntRange(min=0), required=True,
-              help="Frame of the perturbation onset (t = 0).")
+@click.option("--onset-frame", type=int, required=True,
+              help="Frame number (the table's frame column) of the perturbation onset (t = 0).")
 @click.option("-o", "--output", "out", required=True, type=click.Path(file_okay=False),
               help="Folder for wingbeats.csv and summary.json.")
 @user_errors
@@ -483,8 +494,8 @@ def _pct(v) -> str:
 @click.argument("path", type=click.Path(exists=True))
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Frames per second (default: from OUT/MOVIE/summary.json).")
-@click.option("--onset-frame", type=click.IntRange(min=0), default=None,
-              help="Frame of the perturbation onset (default: from summary.json).")
+@click.option("--onset-frame", type=int, default=None,
+              help="Frame number of the perturbation onset (default: from summary.json).")
 @click.option("--baseline-beat", type=click.IntRange(min=0), default=None,
               help="Non-manoeuvring wingbeat to use (index in wingbeats.csv).")
 @click.option("--corrective-beat", type=click.IntRange(min=0), default=None,

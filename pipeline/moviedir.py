@@ -9,7 +9,9 @@
       xy.cine  xz.cine  yz.cine   # or NAME_anything.EXT, any OpenCV video, or a folder NAME/
 
 Nothing here reads frames beyond the first: :func:`open_movie` checks that every camera file
-opens and that the cameras agree on the frame count, so a bad movie fails before any work.
+opens and that the cameras agree on the frame rate and on the numbers of their frames (a few
+extra frames of one camera, within a tolerance, are cropped: :func:`common_frames`), and
+settles the onset (:func:`resolve_onset`), so a bad movie fails before any work.
 """
 
 from __future__ import annotations
@@ -27,8 +29,8 @@ from calibration.io import read_toml
 from .errors import InputError
 from .movies import IMAGE_SUFFIXES, VIDEO_SUFFIXES, CameraReader, open_camera
 
-__all__ = ["Movie", "MovieInfo", "find_camera_files", "is_movie_dir", "open_movie",
-           "read_movie_toml"]
+__all__ = ["FrameRange", "Movie", "MovieInfo", "camera_fps", "common_frames",
+           "find_camera_files", "is_movie_dir", "open_movie", "read_movie_toml", "resolve_onset"]
 
 MOVIE_SUFFIXES = (".cine", *VIDEO_SUFFIXES)
 #: The keys ``movie.toml`` may hold (anything else is a typo, and an error).
@@ -46,8 +48,9 @@ class MovieInfo:
     fps : float or None
         Frames per second; None when the file does not say (the camera file's own rate, or
         8000, is then used).
-    onset_frame : int
-        Frame index of the perturbation onset (t = 0).
+    onset_frame : int or None
+        The camera frame number of the perturbation onset (t = 0); None when the file does
+        not say (the trigger, else the first frame, is then used: :func:`resolve_onset`).
     pulse_ms : float
     cameras : tuple of str or None
         Column order of a Hedrick-style coefficient CSV.
@@ -55,7 +58,7 @@ class MovieInfo:
     """
 
     fps: float | None = None
-    onset_frame: int = 0
+    onset_frame: int | None = None
     pulse_ms: float = DEFAULT_PULSE_MS
     cameras: tuple[str, ...] | None = None
     notes: str = ""
@@ -72,7 +75,7 @@ def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
         raise InputError(f"{path}: unknown key(s) {', '.join(unknown)} "
                          f"(known: {', '.join(MOVIE_KEYS)})")
 
-    def number(key, default, kind=float, zero_ok=True):
+    def number(key, default, kind=float, zero_ok=True, signed=False):
         if key not in doc:
             return default
         v = doc[key]
@@ -83,7 +86,7 @@ def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
             raise InputError(f"{path}: {key} must be a finite number, got {v!r}")
         if kind is int and v != int(v):
             raise InputError(f"{path}: {key} must be an integer, got {v!r}")
-        if v < 0 or (v == 0 and not zero_ok):
+        if not signed and (v < 0 or (v == 0 and not zero_ok)):
             raise InputError(f"{path}: {key} must be {'≥ 0' if zero_ok else 'positive'}, "
                              f"got {v!r}")
         return kind(v)
@@ -94,7 +97,7 @@ def read_movie_toml(path: str | os.PathLike) -> MovieInfo:
         raise InputError(f"{path}: cameras must be a list of names, got {cams!r}")
     return MovieInfo(
         fps=number("fps", None, zero_ok=False),
-        onset_frame=number("onset_frame", 0, int),
+        onset_frame=number("onset_frame", None, int, signed=True),
         pulse_ms=number("pulse_ms", DEFAULT_PULSE_MS),
         cameras=tuple(cams) if cams else None,
         notes=str(doc.get("notes", "")),
@@ -185,6 +188,120 @@ def _find_calibration(movie: Path, info: MovieInfo, explicit) -> tuple[Calibrati
                      "(give --calibration)")
 
 
+@dataclass(frozen=True)
+class FrameRange:
+    """The frames every camera of a movie holds (:func:`common_frames`).
+
+    Attributes
+    ----------
+    first : int
+        The camera frame number of the movie's first frame.
+    n_frames : int
+    cropped : dict of str to (int, int)
+        Per camera that holds more, the frames left out at the start and at the end.
+    """
+
+    first: int
+    n_frames: int
+    cropped: dict = field(default_factory=dict)
+
+    @property
+    def last(self) -> int:
+        return self.first + self.n_frames - 1
+
+
+def common_frames(ranges: dict, max_mismatch: int = 0, where: str = "movie") -> FrameRange:
+    """The frame numbers every camera holds, when the cameras agree closely enough.
+
+    Parameters
+    ----------
+    ranges : dict of str to (int, int)
+        Per camera (its file's name, as errors name it): the number of its first frame and
+        its frame count.
+    max_mismatch : int
+        How many frames a camera may hold beyond the common range at either end (first
+        frame numbers may differ by this much, and so may last ones); those frames are
+        cropped.
+    where : str
+        Named in errors (the movie directory).
+
+    Raises
+    ------
+    InputError
+        The first or last frame numbers differ by more than ``max_mismatch``; the message
+        names every camera with its numbers.
+    """
+    first = {n: int(f) for n, (f, _) in ranges.items()}
+    last = {n: int(f) + int(c) - 1 for n, (f, c) in ranges.items()}
+    allowed = (f"they may differ by at most {max_mismatch} frame(s) "
+               "(hullrec process --max-frame-mismatch)")
+    if max(first.values()) - min(first.values()) > max_mismatch:
+        raise InputError(f"{where}: cameras start at different frame numbers: "
+                         + ", ".join(f"{n} {f}" for n, f in first.items()) + f"; {allowed}")
+    if max(last.values()) - min(last.values()) > max_mismatch:
+        raise InputError(f"{where}: cameras have different frame counts: "
+                         + ", ".join(f"{n} {c} (frames {first[n]}..{last[n]})"
+                                     for n, (_, c) in ranges.items()) + f"; {allowed}")
+    lo, hi = max(first.values()), min(last.values())
+    if hi < lo:
+        raise InputError(f"{where}: the cameras hold no frame in common")
+    cropped = {n: (lo - first[n], last[n] - hi) for n in ranges
+               if (lo - first[n], last[n] - hi) != (0, 0)}
+    return FrameRange(first=lo, n_frames=hi - lo + 1, cropped=cropped)
+
+
+def camera_fps(rates: dict, where: str = "movie") -> float | None:
+    """The frame rate the camera files record (None when none records one).
+
+    Parameters
+    ----------
+    rates : dict of str to float or None
+        Per camera (its file's name), the rate its file records (frames per second).
+
+    Raises
+    ------
+    InputError
+        Two files record different rates; the message names every camera and its rate.
+    """
+    known = {n: float(r) for n, r in rates.items() if r}
+    if len(set(known.values())) > 1:
+        raise InputError(f"{where}: cameras record different frame rates: "
+                         + ", ".join(f"{n} {r:g} fps" for n, r in known.items()))
+    return next(iter(known.values()), None)
+
+
+#: Where a movie's onset came from (``summary.json`` ``onset_source``).
+ONSET_SOURCES = ("movie.toml", "trigger", "first-frame")
+
+
+def resolve_onset(given: int | None, trigger: int | None, frames: FrameRange,
+                  toml: str = "movie.toml") -> tuple[int, str]:
+    """The onset frame (a camera frame number) and where it came from.
+
+    ``movie.toml``'s ``onset_frame`` when given (``"movie.toml"``); else the frame at which
+    the cameras were triggered, when their files record one (``"trigger"``: frame 0 of a
+    ``.cine``); else the movie's first frame (``"first-frame"``).
+
+    Raises
+    ------
+    InputError
+        The onset is not among the movie's frames.
+    """
+    span = f"{frames.first}..{frames.last}"
+    if given is not None:
+        if not frames.first <= given <= frames.last:
+            raise InputError(f"{toml}: onset_frame {given} is not among the movie's frames "
+                             f"({span})")
+        return int(given), "movie.toml"
+    if trigger is not None:
+        if not frames.first <= trigger <= frames.last:
+            raise InputError(f"{toml}: no onset_frame, and the cameras' trigger (frame "
+                             f"{trigger}) is not among the recorded frames ({span}); give "
+                             "onset_frame in movie.toml")
+        return int(trigger), "trigger"
+    return frames.first, "first-frame"
+
+
 @dataclass
 class Movie:
     """An opened movie directory: readers for every camera of the calibration, and metadata.
@@ -203,8 +320,19 @@ class Movie:
     readers : dict of str to CameraReader
         In calibration order.
     fps : float
-        ``movie.toml``'s, else the camera file's, else 8000.
+        ``movie.toml``'s, else the camera files', else 8000.
     n_frames : int
+        Frames every camera holds; frame ``i`` of the movie (``read(i)``) is the camera's
+        frame number ``first_frame + i``.
+    first_frame : int
+        The camera frame number of the movie's first frame (negative before the trigger in
+        a ``.cine``; 0 for a video).
+    onset_frame : int
+        The camera frame number of the onset (t = 0).
+    onset_source : str
+        ``"movie.toml"``, ``"trigger"`` or ``"first-frame"`` (:func:`resolve_onset`).
+    cropped : dict of str to (int, int)
+        Cameras whose extra frames were left out: frames dropped at the start and at the end.
     """
 
     path: Path
@@ -215,6 +343,18 @@ class Movie:
     readers: dict[str, CameraReader] = field(default_factory=dict)
     fps: float = DEFAULT_FPS
     n_frames: int = 0
+    first_frame: int = 0
+    onset_frame: int = 0
+    onset_source: str = "first-frame"
+    cropped: dict = field(default_factory=dict)
+
+    @property
+    def frame_numbers(self) -> np.ndarray:
+        """The camera frame number of every frame of the movie, shape (n_frames,)."""
+        return self.first_frame + np.arange(self.n_frames)
+
+    def _skip(self, name: str) -> int:
+        return self.cropped.get(name, (0, 0))[0]
 
     def close(self) -> None:
         for r in self.readers.values():
@@ -227,8 +367,9 @@ class Movie:
         self.close()
 
     def read(self, i: int) -> list:
-        """Frame ``i`` of every camera, in calibration order."""
-        return [r.read(i) for r in self.readers.values()]
+        """Frame ``i`` of the movie (0-based, camera number ``first_frame + i``) of every
+        camera, in calibration order."""
+        return [r.read(i + self._skip(n)) for n, r in self.readers.items()]
 
     def sample(self, k: int, video_span: int = 512) -> tuple[np.ndarray, list[list]]:
         """About ``k`` frame sets spread through the movie, for the background model.
@@ -246,7 +387,7 @@ class Movie:
         if not all(r.random_access for r in self.readers.values()):
             span = min(span, max(video_span, k))
         idx = np.unique(np.linspace(0, span - 1, min(span, k)).round().astype(int))
-        per_cam = [r.sample(idx) for r in self.readers.values()]
+        per_cam = [r.sample(idx + self._skip(n)) for n, r in self.readers.items()]
         return idx, [list(fs) for fs in zip(*per_cam, strict=True)]
 
 
@@ -287,7 +428,7 @@ def _select_cameras(path: Path, calib: Calibration, calib_path: Path,
 
 
 def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = None,
-               cameras=None) -> Movie:
+               cameras=None, max_frame_mismatch: int = 0) -> Movie:
     """Open a movie directory: metadata, calibration, one reader per camera.
 
     Parameters
@@ -300,14 +441,18 @@ def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = 
         The calibrated cameras to use (two or more). By default every camera of the
         calibration, which must have three or more, and every camera file of the movie must
         belong to one of them.
+    max_frame_mismatch : int
+        Frames a camera may hold beyond those every camera holds, at either end; they are
+        left out (``Movie.cropped``). By default the cameras must agree exactly.
 
     Raises
     ------
     InputError
         Not a folder, bad ``movie.toml``, no calibration, a camera without its file, a camera
         file without its camera, too few cameras, an unreadable file, cameras with different
-        frame counts or image sizes that contradict the calibration. The message names the
-        file and the problem.
+        frame rates, frame numbers or frame counts (beyond ``max_frame_mismatch``), image
+        sizes that contradict the calibration, an onset outside the frames. The message
+        names the file and the problem.
     """
     path = Path(path)
     if not path.is_dir():
@@ -325,25 +470,22 @@ def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = 
                     (r.shape[1], r.shape[0]) != (cam.width, cam.height):
                 raise InputError(f"{r.path}: frames are {r.shape[1]}×{r.shape[0]} (W×H) but "
                                  f"{calib_path} says {cam.width}×{cam.height} for {cam.name}")
-        counts = {n: len(r) for n, r in readers.items()}
-        if len(set(counts.values())) > 1:
-            raise InputError(f"{path}: cameras have different frame counts: "
-                             + ", ".join(f"{files[n].name} {c}" for n, c in counts.items()))
-        firsts = {n: r.first_frame for n, r in readers.items()}
-        if len(set(firsts.values())) > 1:
-            raise InputError(f"{path}: cameras start at different frame numbers: "
-                             + ", ".join(f"{files[n].name} {f}" for n, f in firsts.items()))
+        label = {n: files[n].name for n in readers}
+        frames = common_frames({label[n]: (r.first_frame, len(r)) for n, r in readers.items()},
+                               max_frame_mismatch, str(path))
+        file_fps = camera_fps({label[n]: r.fps for n, r in readers.items()}, str(path))
+        triggers = [r.trigger_frame for r in readers.values()]
+        trigger = triggers[0] if None not in triggers and len(set(triggers)) == 1 else None
+        onset, source = resolve_onset(info.onset_frame, trigger, frames,
+                                      str(path / "movie.toml"))
     except BaseException:
         for r in readers.values():
             r.close()
         raise
-    file_fps = next((r.fps for r in readers.values() if r.fps), None)
+    by_label = {label[n]: n for n in readers}
     fps = info.fps or file_fps or DEFAULT_FPS
-    n = next(iter(counts.values()))
-    if info.onset_frame >= n:
-        for r in readers.values():
-            r.close()
-        raise InputError(f"{path / 'movie.toml'}: onset_frame {info.onset_frame} is beyond the "
-                         f"last frame ({n - 1})")
     return Movie(path=path, name=path.resolve().name, info=info, calibration=calib,
-                 calibration_path=calib_path, readers=readers, fps=float(fps), n_frames=n)
+                 calibration_path=calib_path, readers=readers, fps=float(fps),
+                 n_frames=frames.n_frames, first_frame=frames.first, onset_frame=onset,
+                 onset_source=source,
+                 cropped={by_label[k]: v for k, v in frames.cropped.items()})

@@ -1,8 +1,9 @@
 """``hullrec process`` on one movie: stream frames → 12-DOF kinematics → analysis → report.
 
-Writes ``OUT/MOVIE/kinematics.csv`` (docs/conventions.md columns, then extra columns: per-part
-quality, voxel counts and the frame status), the analysis (``wingbeats.csv``,
-``summary.json``, with the perturbation onset from ``movie.toml``), ``report.png``, and last
+Writes ``OUT/MOVIE/kinematics.csv`` (docs/conventions.md columns, ``frame`` being the camera's
+own frame number, then extra columns: per-part quality, voxel counts and the frame status), the
+analysis (``wingbeats.csv``, ``summary.json``, with the perturbation onset from ``movie.toml``,
+else the cameras' trigger, else the first frame), ``report.png``, and last
 ``OUT/MOVIE/reconstruction.json`` (settings, segmentation levels, hinges, spans, filled and
 missing frames, timings, and the input hash; written last, it is the completion marker).
 A movie's outputs are replaced as a unit: they are written into a hidden sibling folder
@@ -40,8 +41,8 @@ from .errors import InputError
 from .moviedir import Movie, open_movie
 from .tables import WINGBEATS_COLUMNS, kinematics_table
 
-__all__ = ["ProcessResult", "draw_report", "input_key", "outputs_complete", "process_movie",
-           "reconstruct_movie", "recover_outputs"]
+__all__ = ["ProcessResult", "draw_report", "frames_record", "input_key", "outputs_complete",
+           "process_movie", "reconstruct_movie", "recover_outputs"]
 
 #: The file written last into a movie's outputs: without it the folder is not complete.
 MARKER = "reconstruction.json"
@@ -187,7 +188,7 @@ def _file_stamp(path: Path) -> list:
 
 def input_key(movie: Movie, config: ReconstructionConfig) -> str:
     """A hash of everything a movie's outputs depend on: camera files (name, size, time),
-    calibration, ``movie.toml``, settings and the hullrec version."""
+    the frames used, calibration, ``movie.toml``, settings and the hullrec version."""
     import hashlib
     from importlib.metadata import PackageNotFoundError, version
 
@@ -198,6 +199,8 @@ def input_key(movie: Movie, config: ReconstructionConfig) -> str:
     toml = movie.path / "movie.toml"
     doc = {
         "cameras": {n: _file_stamp(r.path) for n, r in movie.readers.items()},
+        # the frames used: the cameras' common range (what --max-frame-mismatch crops)
+        "frames": [movie.first_frame, movie.n_frames],
         "calibration": movie.calibration_path.read_text(encoding="utf-8", errors="replace"),
         "movie_toml": toml.read_text(encoding="utf-8") if toml.exists() else "",
         "settings": config.to_dict(),
@@ -295,8 +298,7 @@ def self_check_summary(table, names) -> dict:
 
 
 def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
-    n = len(status)
-    frame = np.arange(n)
+    frame = movie.frame_numbers
     body = np.column_stack([kin.yaw, kin.pitch, kin.roll])
     fit = {}
     if kin.agreement is not None:
@@ -315,20 +317,32 @@ def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
         "status": status,
         **fit,
     }
-    return kinematics_table(frame, movie.fps, movie.info.onset_frame, kin.position, body,
+    return kinematics_table(frame, movie.fps, movie.onset_frame, kin.position, body,
                             np.column_stack(kin.wings["left"]),
                             np.column_stack(kin.wings["right"]), extra)
 
 
+def frames_record(movie: Movie) -> dict:
+    """Where the movie's frames and onset came from, for ``summary.json`` and
+    ``reconstruction.json``: ``onset_source``, ``first_frame``, ``last_frame`` (camera frame
+    numbers) and ``frames_cropped`` (per camera whose extra frames were left out: ``start``,
+    ``end``; empty when the cameras agreed)."""
+    return {"onset_source": movie.onset_source, "first_frame": int(movie.first_frame),
+            "last_frame": int(movie.first_frame + movie.n_frames - 1),
+            "frames_cropped": {n: {"start": int(a), "end": int(b)}
+                               for n, (a, b) in movie.cropped.items()}}
+
+
 def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: str,
-             orientation: dict | None = None) -> None:
+             orientation: dict | None = None, frames: dict | None = None) -> None:
     """Analysis and report of a movie's fresh kinematics (failures leave a reason)."""
     import pandas as pd
 
     from .analysis.summary import analyze_table, write_analysis
 
     kin_csv = str(out.with_name(name) / "kinematics.csv")  # its final place
-    base = {"kinematics": kin_csv, "fps": fps, "onset_frame": onset, "pulse_ms": pulse_ms}
+    base = {"kinematics": kin_csv, "fps": fps, "onset_frame": onset, "pulse_ms": pulse_ms,
+            **(frames or {})}
     if orientation is not None:
         base["orientation"] = orientation
     try:
@@ -346,19 +360,28 @@ def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: st
 def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                   config: ReconstructionConfig | None = None,
                   calibration: str | os.PathLike | None = None, cameras=None,
-                  progress: bool = False,
-                  export_hull: bool = False) -> ProcessResult:
+                  progress: bool = False, export_hull: bool = False,
+                  max_frame_mismatch: int = 0) -> ProcessResult:
     """Reconstruct one movie directory into ``OUT_ROOT/NAME/``.
+
+    ``max_frame_mismatch``: frames a camera may hold beyond those all cameras hold, at either
+    end (:func:`pipeline.moviedir.open_movie`); they are left out, with a warning, and
+    recorded (``frames_cropped`` in ``summary.json`` and ``reconstruction.json``).
 
     Raises
     ------
     InputError
-        Bad movie (missing or unreadable camera file, frame counts that differ, no
-        calibration, no fly in view); nothing is written.
+        Bad movie (missing or unreadable camera file, frame rates, numbers or counts that
+        differ, no calibration, an onset outside the frames, no fly in view); nothing is
+        written.
     """
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
-    with open_movie(path, calibration, cameras) as movie:
+    with open_movie(path, calibration, cameras, max_frame_mismatch) as movie:
+        for cam, (a, b) in movie.cropped.items():
+            log.warning("%s: camera %s holds %d frame(s) before and %d after the frames every "
+                        "camera holds (%d..%d); they are left out", movie.path, cam, a, b,
+                        movie.first_frame, movie.first_frame + movie.n_frames - 1)
         out = Path(out_root) / movie.name
         recover_outputs(out)
         stage, _ = _staging(out)
@@ -380,7 +403,9 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                 "cameras": list(rec.names),
                 "frames": n,
                 "fps": movie.fps,
-                "onset_frame": movie.info.onset_frame,
+                "onset_frame": movie.onset_frame,
+                **frames_record(movie),
+                "camera_files": {nm: r.describe() for nm, r in movie.readers.items()},
                 "status_counts": {s: int(np.sum(status == s)) for s in sorted(set(status))},
                 "filled_frames": kin.filled,
                 "missing_frames": missing,
@@ -401,8 +426,8 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
     try:
         atomic_write_text(stage / "kinematics.csv",
                           table.to_csv(index=False, float_format="%.6g"))
-        _analyse(table, stage, movie.fps, movie.info.onset_frame, movie.info.pulse_ms,
-                 movie.name, orientation=info["orientation"])
+        _analyse(table, stage, movie.fps, movie.onset_frame, movie.info.pulse_ms,
+                 movie.name, orientation=info["orientation"], frames=frames_record(movie))
         atomic_write_text(stage / MARKER, json.dumps(info, indent=2) + "\n")  # last
         _swap_in(stage, out)
     except BaseException:

@@ -42,9 +42,10 @@ def kinematics_table(
     Parameters
     ----------
     frame : array_like of int, shape (n,)
-        0-based frame indices.
+        The cameras' frame numbers (0-based for a video; from the trigger, negative before
+        it, for a ``.cine``; from the file names for an image folder).
     fps, onset_frame :
-        ``t_ms = 1000 (frame - onset_frame) / fps``.
+        ``t_ms = 1000 (frame - onset_frame) / fps`` (``onset_frame`` a frame number too).
     position_mm : array_like, shape (n, 3)
         Body centroid, gravity-aligned lab frame (mm).
     body_rad : array_like, shape (n, 3)

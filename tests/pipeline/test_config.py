@@ -49,6 +49,8 @@ def test_movie_toml(tmp_path):
     info = read_movie_toml(p)
     assert (info.fps, info.onset_frame, info.pulse_ms, info.cameras) == (4000.0, 0, 0.0,
                                                                          ("a", "b"))
+    p.write_text("onset_frame = -12\n")  # a camera frame number: before a .cine's trigger
+    assert read_movie_toml(p).onset_frame == -12
 
 
 @pytest.mark.parametrize("text, message", [
@@ -58,7 +60,7 @@ def test_movie_toml(tmp_path):
     ("fps = inf\n", "fps must be a finite number, got inf"),
     ("fps = 0\n", "fps must be positive, got 0"),
     ("fps = -5\n", "fps must be positive, got -5"),
-    ("onset_frame = -1\n", "onset_frame must be ≥ 0, got -1"),
+    ("onset_frame = -1.5\n", "onset_frame must be an integer, got -1.5"),
     ("onset_frame = inf\n", "onset_frame must be a finite number, got inf"),
     ("onset_frame = nan\n", "onset_frame must be a finite number, got nan"),
     ("onset_frame = 2.5\n", "onset_frame must be an integer, got 2.5"),

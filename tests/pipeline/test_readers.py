@@ -132,7 +132,8 @@ def test_bad_movies(tmp_path, rng, case, message):
 
 def test_movie_toml_defaults(tmp_path):
     info = read_movie_toml(tmp_path / "absent.toml")
-    assert info.fps is None and info.onset_frame == 0 and info.pulse_ms == 5.8
+    # no onset: hullrec process takes the cameras' trigger, else the first frame
+    assert info.fps is None and info.onset_frame is None and info.pulse_ms == 5.8
 
 
 def test_sample_near_the_start_of_videos(tmp_path, rng):
@@ -264,3 +265,114 @@ def test_frame_names_need_one_number_each(tmp_path, rng):
     cv2.imwrite(str(d / "extra.png"), img)
     with pytest.raises(InputError, match=r"extra.png: no frame number in the file name"):
         FolderReader(d)
+
+
+def _cine_movie(tmp_path, rng, ranges=None, fps=None, toml=None, size=(64, 48)):
+    """Three .cine cameras; ``ranges``: per camera (first image number, count), default
+    (-5, 12); ``fps``: per camera frame rate, default 8000. Returns the folder and the frames
+    of every camera."""
+    from pipeline.cinefile import CineInfo, write_cine
+
+    d = tmp_path / "cine"
+    d.mkdir()
+    write_calibration(d / "calibration.toml", lab_rig(seed=1, size=size))
+    frames = {}
+    for cam in ("xy", "xz", "yz"):
+        first, n = (ranges or {}).get(cam, (-5, 12))
+        frames[cam] = _frames(rng, n=n, shape=size[::-1], dtype=np.uint16)
+        write_cine(d / f"{cam}.cine", frames[cam], CineInfo(
+            width=size[0], height=size[1], bit_count=16, real_bpp=12,
+            fps=(fps or {}).get(cam, 8000.0), exposure_ns=20_000, first_image_no=first,
+            image_count=n))
+    if toml is not None:
+        (d / "movie.toml").write_text(toml)
+    return d, frames
+
+
+def test_a_cine_movie_is_numbered_from_its_trigger(tmp_path, rng):
+    d, frames = _cine_movie(tmp_path, rng)
+    with open_movie(d) as m:
+        assert (m.first_frame, m.n_frames, m.fps) == (-5, 12, 8000.0)
+        assert (m.onset_frame, m.onset_source, m.cropped) == (0, "trigger", {})
+        np.testing.assert_array_equal(m.frame_numbers, np.arange(-5, 7))
+        np.testing.assert_array_equal(m.read(5)[2], frames["yz"][5])  # frame 0: the trigger
+    (d / "movie.toml").write_text("onset_frame = -2\nfps = 7000\n")
+    with open_movie(d) as m:  # movie.toml wins
+        assert (m.onset_frame, m.onset_source, m.fps) == (-2, "movie.toml", 7000.0)
+
+
+def test_without_a_trigger_the_onset_is_the_first_frame(tmp_path, rng):
+    ok = list(range(3, 15))
+    d, _ = _folder_movie(tmp_path, rng, {"xy": ok, "xz": ok, "yz": ok})
+    with open_movie(d) as m:
+        assert (m.first_frame, m.onset_frame, m.onset_source) == (3, 3, "first-frame")
+    d = _movie(tmp_path, rng)
+    (d / "movie.toml").unlink()
+    with open_movie(d) as m:  # a video: frames from 0, as before
+        assert (m.first_frame, m.onset_frame, m.onset_source) == (0, 0, "first-frame")
+
+
+def test_cameras_with_a_few_extra_frames_are_cropped(tmp_path, rng):
+    d, frames = _cine_movie(tmp_path, rng, {"xz": (-7, 14), "yz": (-5, 13)})
+    with pytest.raises(InputError, match=r"cameras start at different frame numbers: xy.cine "
+                                         r"-5, xz.cine -7, yz.cine -5; they may differ by at "
+                                         r"most 0 frame\(s\) \(hullrec process "
+                                         r"--max-frame-mismatch\)"):
+        open_movie(d)
+    with pytest.raises(InputError, match=r"at most 1 frame"):
+        open_movie(d, max_frame_mismatch=1)
+    with open_movie(d, max_frame_mismatch=2) as m:
+        assert (m.first_frame, m.n_frames) == (-5, 12)
+        assert m.cropped == {"xz": (2, 0), "yz": (0, 1)}
+        for i in (0, 11):
+            got = m.read(i)
+            np.testing.assert_array_equal(got[0], frames["xy"][i])
+            np.testing.assert_array_equal(got[1], frames["xz"][i + 2])
+            np.testing.assert_array_equal(got[2], frames["yz"][i])
+        _, sampled = m.sample(3)
+        np.testing.assert_array_equal(sampled[-1][1], frames["xz"][13])
+
+
+def test_cameras_that_disagree_are_named(tmp_path, rng):
+    d, _ = _cine_movie(tmp_path, rng, {"yz": (-5, 13)})
+    with pytest.raises(InputError, match=r"cameras have different frame counts: xy.cine 12 "
+                                         r"\(frames -5..6\), xz.cine 12 \(frames -5..6\), "
+                                         r"yz.cine 13 \(frames -5..7\)"):
+        open_movie(d)
+    shutil.rmtree(d)
+    d, _ = _cine_movie(tmp_path, rng, fps={"xz": 7500.0})
+    with pytest.raises(InputError, match=r"cameras record different frame rates: xy.cine "
+                                         r"8000 fps, xz.cine 7500 fps, yz.cine 8000 fps"):
+        open_movie(d, max_frame_mismatch=5)
+
+
+def test_an_onset_outside_the_frames_is_an_error(tmp_path, rng):
+    d, _ = _cine_movie(tmp_path, rng, {c: (3, 12) for c in ("xy", "xz", "yz")})
+    with pytest.raises(InputError, match=r"movie.toml: no onset_frame, and the cameras' "
+                                         r"trigger \(frame 0\) is not among the recorded "
+                                         r"frames \(3..14\); give onset_frame in movie.toml"):
+        open_movie(d)
+    (d / "movie.toml").write_text("onset_frame = 15\n")
+    with pytest.raises(InputError, match=r"onset_frame 15 is not among the movie's frames "
+                                         r"\(3..14\)"):
+        open_movie(d)
+
+
+def test_a_movie_of_real_cine_files(shared_data, tmp_path):
+    """Three copies of a real Phantom file: its images -5417..-5403 were saved long before its
+    trigger, so the onset must come from movie.toml."""
+    d = tmp_path / "real"
+    d.mkdir()
+    write_calibration(d / "calibration.toml", lab_rig(seed=1, size=(256, 256)))
+    for cam in ("xy", "xz", "yz"):
+        shutil.copy(shared_data / "cine" / "cine_781.cine", d / f"{cam}.cine")
+    with pytest.raises(InputError, match=r"trigger \(frame 0\) is not among the recorded "
+                                         r"frames \(-5417..-5403\)"):
+        open_movie(d)
+    (d / "movie.toml").write_text("onset_frame = -5410\n")
+    with open_movie(d) as m:
+        assert (m.first_frame, m.n_frames, m.fps) == (-5417, 15, 90000.0)
+        assert (m.onset_frame, m.onset_source) == (-5410, "movie.toml")
+        r = m.readers["xz"]
+        assert (r.exposure_us, r.bit_depth) == (10.0, 12)
+        assert r.trigger_time == "2019-02-26T23:17:26.525629Z"
