@@ -336,8 +336,19 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
               show_default=True, help="Exposure for motion blur (µs; 0 = none).")
 @click.option("--legs", is_flag=True, help="Give the fly legs.")
 @click.option("--no-pin", is_flag=True, help="Leave out the magnetic pin.")
-@click.option("--format", "fmt", type=click.Choice(["avi", "png"]), default="avi",
-              show_default=True, help="FFV1 video or PNG folder per camera.")
+@click.option("--format", "fmt", type=click.Choice(["avi", "png", "cine"]), default="avi",
+              show_default=True,
+              help="Per camera: FFV1 video, PNG folder, or uncompressed Phantom .cine "
+                   "(numbered from the trigger, with its frame rate, exposure and bit depth).")
+@click.option("--cine-bits", type=click.Choice(["8", "12", "16"]), default="12",
+              show_default=True,
+              help="Bit depth of a .cine: 8-bit pixels, or 16-bit words holding 12 (as Phantom "
+                   "cameras record) or 16 bits.")
+@click.option("--trigger-offset", type=int, default=0, show_default=True, metavar="FRAMES",
+              help="With --format cine: the cameras are triggered FRAMES frames after the "
+                   "pulse onset (negative: before it); the trigger is image number 0, frames "
+                   "before it are negative. 0: the pulse triggers the cameras and movie.toml "
+                   "gives no onset_frame (hullrec process takes the onset from the trigger).")
 @click.option("--vary", type=int, default=None, metavar="SEED",
               help="Draw the fly (shape, wings, hinges, legs, pin or none), the rig (tilted "
                    "cameras, principal points, focal lengths, image sizes and scales) and the "
@@ -353,7 +364,7 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
 @user_errors
 def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pulse_ms,
              pulse_accel, image_size, mm_per_px, pre_ms, read_noise, shot_noise, exposure_us,
-             legs, no_pin, fmt, vary, background_dir, overwrite):
+             legs, no_pin, fmt, cine_bits, trigger_offset, vary, background_dir, overwrite):
     """Render a synthetic three-camera movie directory with exact ground truth."""
     from .sim.dynamics import Controller
     from .sim.generate import GenerateOptions, generate_movie, read_backgrounds
@@ -365,6 +376,9 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
         if given:
             raise click.UsageError(f"--{given[0].replace('_', '-')} cannot be combined with "
                                    "--vary (the draw sets it)")
+    for name in ("cine_bits", "trigger_offset"):
+        if fmt != "cine" and ctx.get_parameter_source(name) != click.core.ParameterSource.DEFAULT:
+            raise click.UsageError(f"--{name.replace('_', '-')} needs --format cine")
     backgrounds = read_backgrounds(background_dir) if background_dir else None
 
     opts = GenerateOptions(
@@ -374,7 +388,8 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
         optics=replace(Optics(), read_noise=read_noise, shot_noise=shot_noise,
                        exposure_us=exposure_us),
         image_size=image_size, mm_per_px=mm_per_px, pre_ms=pre_ms, legs=legs, pin=not no_pin,
-        video=fmt == "avi", vary=vary, backgrounds=backgrounds,
+        movie_format=fmt, cine_bits=int(cine_bits), trigger_offset=trigger_offset, vary=vary,
+        backgrounds=backgrounds,
     )
     path = generate_movie(out_dir, opts, overwrite=overwrite)
     click.echo(f"wrote {path}")

@@ -3,11 +3,17 @@
 Writes, atomically (a temporary folder renamed at the end)::
 
     OUT_DIR/
-      xy.avi  xz.avi  yz.avi      # or xy/ xz/ yz/ folders of PNG frames
+      xy.avi  xz.avi  yz.avi      # or xy/ xz/ yz/ folders of PNG frames, or xy.cine ...
       movie.toml                  # fps, onset_frame, pulse_ms, notes
       calibration.toml            # the rig
       truth.csv                   # kinematics.csv columns, exact values (+ extras)
       truth.json                  # every parameter that produced the movie
+
+Phantom ``.cine`` files (``movie_format="cine"``) are numbered from the camera's trigger as a
+lab's are: the trigger comes ``trigger_offset`` frames after the pulse onset (0: the pulse
+triggers the cameras), so the frames before it are negative; ``truth.csv`` carries the same
+numbers. ``movie.toml`` then gives no ``fps`` (the files record it) and, when the trigger is
+the onset, no ``onset_frame`` (the onset is taken from the trigger).
 """
 
 from __future__ import annotations
@@ -29,6 +35,7 @@ from calibration.io import atomic_write_text
 from calibration.synthetic import lab_rig
 from hullrec.angles import body_angles, body_rotation
 
+from ..cinefile import CineInfo, CineWriter
 from ..errors import InputError
 from ..movies import FrameWriter
 from ..tables import kinematics_table
@@ -44,9 +51,14 @@ from .scenarios import (
     pulse_for_deflection,
 )
 
-__all__ = ["GenerateOptions", "generate_movie", "read_backgrounds"]
+__all__ = ["FORMATS", "GenerateOptions", "generate_movie", "read_backgrounds"]
 
 log = logging.getLogger(__name__)
+
+#: Camera file formats: FFV1 video, PNG folders, Phantom .cine.
+FORMATS = ("avi", "png", "cine")
+#: Bit depths of a generated .cine: 8-bit pixels, or 16-bit words holding 12 or 16 bits.
+CINE_BITS = (8, 12, 16)
 
 
 @dataclass(frozen=True)
@@ -76,8 +88,15 @@ class GenerateOptions:
     pre_ms : float or None
         Movie time before the pulse onset (default: the scenario's).
     legs, pin : bool
-    video : bool
-        FFV1 ``.avi`` per camera (default) rather than PNG folders.
+    movie_format : str
+        ``"avi"`` (FFV1 video per camera, the default), ``"png"`` (a folder of PNG frames per
+        camera) or ``"cine"`` (an uncompressed Phantom ``.cine`` per camera).
+    cine_bits : int
+        Bit depth of a ``.cine``: 8 (8-bit pixels) or 12 or 16 (16-bit words; 12 is what
+        Phantom cameras record). The picture is the same, scaled to the full range.
+    trigger_offset : int
+        ``.cine`` only: the cameras are triggered this many frames after the pulse onset
+        (negative: before it); the trigger is their image number 0.
     vary : int or None
         Draw the fly, rig and footage from the family of :mod:`pipeline.sim.family` with
         this seed (then ``optics``, ``image_size``, ``mm_per_px``, ``legs`` and ``pin`` come
@@ -100,7 +119,9 @@ class GenerateOptions:
     pre_ms: float | None = None
     legs: bool = False
     pin: bool = True
-    video: bool = True
+    movie_format: str = "avi"
+    cine_bits: int = 12
+    trigger_offset: int = 0
     vary: int | None = None
     backgrounds: tuple | None = None
 
@@ -141,9 +162,25 @@ def _finite_or_none(x: float):
 
 
 def _movie_toml(fps, onset, pulse_ms, notes):
-    lines = [f"fps = {fps!r}", f"onset_frame = {onset}", f"pulse_ms = {pulse_ms!r}",
-             f"notes = {json.dumps(notes)}"]
+    """``movie.toml``; ``fps`` or ``onset`` None leaves the key out (the camera files say)."""
+    lines = ([f"fps = {fps!r}"] if fps is not None else []) + \
+        ([f"onset_frame = {onset}"] if onset is not None else []) + \
+        [f"pulse_ms = {pulse_ms!r}", f"notes = {json.dumps(notes)}"]
     return "\n".join(lines) + "\n"
+
+
+def _check_format(options: GenerateOptions) -> None:
+    if options.movie_format not in FORMATS:
+        raise InputError(f"unknown movie format {options.movie_format!r} (choose from "
+                         f"{', '.join(FORMATS)})")
+    cine = options.movie_format == "cine"
+    if options.trigger_offset and not cine:
+        raise InputError("a trigger offset needs the .cine format (only a .cine records its "
+                         "trigger): use --format cine")
+    if cine and options.cine_bits not in CINE_BITS:
+        raise InputError(f"a .cine of {options.cine_bits} bits: choose 8, 12 or 16")
+    if cine and not float(options.fps).is_integer():
+        raise InputError(f"--fps {options.fps:g}: a .cine records a whole frame rate (Hz)")
 
 
 def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
@@ -155,8 +192,11 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     out = Path(out_dir)
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise FileExistsError(f"{out}: exists and is not empty (use --overwrite)")
+    _check_format(options)
+    video = options.movie_format == "avi"
+    cine = options.movie_format == "cine"
     w, h = options.image_size
-    if options.video and options.vary is None and (w % 2 or h % 2):
+    if video and options.vary is None and (w % 2 or h % 2):
         raise InputError(f"--image-size {w}x{h}: a video needs an even width and height "
                          "(or use --format png)")
     sc = SCENARIOS[options.scenario]
@@ -189,6 +229,10 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     onset = round(sc.pre_ms * 1e-3 * fps)
     frame_idx = np.arange(frames)
     t_frames = (frame_idx - onset) / fps
+    # the cameras' frame numbers: from the trigger for a .cine (trigger_offset frames after
+    # the onset), from 0 otherwise
+    first_no = -(onset + options.trigger_offset) if cine else 0
+    onset_no = first_no + onset
     # centre the fly's path in the cameras' common view
     provisional = flight_states(result, t_frames, sc, np.zeros(3))
     origin = -provisional.position.mean(axis=0)
@@ -218,26 +262,38 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     if tmp.exists():
         shutil.rmtree(tmp)
     tmp.mkdir(parents=True)
+    kind = (f"lab-like rig, seed {options.seed}" if variation is None
+            else f"rig of the family draw --vary {options.vary}")
+    vary = "" if variation is None else f" --vary {options.vary}"
+    notes = (f"hullrec generate --scenario {sc.name} --seed {options.seed}{vary}: "
+             f"{sc.description}")
+    bits = options.cine_bits if cine else 8
     try:
-        writers = [FrameWriter(tmp / (f"{n}.avi" if options.video else n)) for n in rig.names]
+        if cine:
+            writers = [CineWriter(tmp / f"{c.name}.cine", CineInfo(
+                width=c.width, height=c.height, bit_count=8 if bits == 8 else 16,
+                real_bpp=bits, fps=float(fps), exposure_ns=round(optics.exposure_us * 1000),
+                first_image_no=first_no, image_count=frames, description=notes))
+                for c in rig.cameras]
+        else:
+            writers = [FrameWriter(tmp / (f"{n}.avi" if video else n)) for n in rig.names]
         t0 = time.perf_counter()
         for i in tqdm(range(frames), desc=f"render {out.name}", unit="frame",
                       disable=None if progress else True):
             sub = flight_states(result, t_frames[i] + offsets, sc, origin)
             images = renderer.render([model.pose(sub.state(k)) for k in range(len(offsets))],
-                                     light=optics.light(t_frames[i], lamp))
+                                     light=optics.light(t_frames[i], lamp), bits=bits)
             for w, img in zip(writers, images, strict=True):
                 w.write(img)
         for w in writers:
             w.close()
         render_s = time.perf_counter() - t0
-        kind = (f"lab-like rig, seed {options.seed}" if variation is None
-                 else f"rig of the family draw --vary {options.vary}")
         write_calibration(tmp / "calibration.toml", rig, comment=f"hullrec generate: {kind}")
-        vary = "" if variation is None else f" --vary {options.vary}"
-        notes = (f"hullrec generate --scenario {sc.name} --seed {options.seed}{vary}: "
-                 f"{sc.description}")
-        atomic_write_text(tmp / "movie.toml", _movie_toml(fps, onset, options.pulse_ms, notes))
+        # a .cine records its rate, and its trigger gives the onset unless they differ
+        toml_fps = None if cine else fps
+        toml_onset = None if cine and onset_no == 0 else onset_no
+        atomic_write_text(tmp / "movie.toml", _movie_toml(toml_fps, toml_onset,
+                                                          options.pulse_ms, notes))
         t_sim = result.t
         extra = {
             "phi_front_deg": np.interp(t_frames, t_sim, result.phi_front),
@@ -249,7 +305,7 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
             "body_pitch_continuous_deg": np.degrees(states.body[:, 1]),
         }
         body = np.column_stack(body_angles(body_rotation(*states.body.T)))
-        table = kinematics_table(frame_idx, fps, onset, states.position, body,
+        table = kinematics_table(first_no + frame_idx, fps, onset_no, states.position, body,
                                  states.left, states.right, extra)
         atomic_write_text(tmp / "truth.csv", table.to_csv(index=False, float_format="%.10g"))
         truth = {
@@ -258,7 +314,8 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
             "seed": options.seed,
             "fps": fps,
             "frames": frames,
-            "onset_frame": onset,
+            "onset_frame": onset_no,
+            "first_frame": first_no,
             "pulse": {"accel_rad_s2": accel, "start_ms": 0.0, "duration_ms": options.pulse_ms,
                       "torque_nNm": accel * cfg.morphology.pitch_inertia_kg_m2 * 1e9},
             "max_pitch_deflection_deg": _finite_or_none(max_deflection(result)),
@@ -279,7 +336,12 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
             "optics": optics.to_dict(),
             "cameras": [{"name": c.name, "width": c.width, "height": c.height,
                          "dlt": c.dlt.tolist()} for c in rig.cameras],
-            "video": options.video,
+            "video": video,
+            "format": options.movie_format,
+            "cine": {"bit_count": 8 if bits == 8 else 16, "real_bpp": bits,
+                     "first_image_no": first_no, "trigger_offset_frames":
+                     options.trigger_offset, "trigger_time": writers[0].info.trigger_time,
+                     "exposure_ns": writers[0].info.exposure_ns} if cine else None,
             "render_seconds": render_s,
         }
         atomic_write_text(tmp / "truth.json", json.dumps(truth, indent=2) + "\n")

@@ -216,11 +216,18 @@ class Renderer:
         return out
 
     def render(self, samples: Sequence[Mapping[str, PosedPart]], *, noise: bool = True,
-               light: float = 1.0):
-        """8-bit images, one per camera, of the parts posed at each exposure sample.
+               light: float = 1.0, bits: int = 8):
+        """Images, one per camera, of the parts posed at each exposure sample.
 
-        ``light`` scales the backlight (lamp flicker, :meth:`Optics.light`).
+        ``light`` scales the backlight (lamp flicker, :meth:`Optics.light`). ``bits``: the
+        sensor's bit depth; 8 gives ``uint8`` images in DN, more gives ``uint16`` ones whose
+        full scale is 2**bits − 1 (the same picture and noise, each DN × (2**bits − 1) / 255,
+        rounded to whole values: a 12-bit camera's view of the same scene).
         """
+        if not 8 <= bits <= 16:
+            raise ValueError(f"bit depth {bits}: 8 to 16 bits")
+        scale = np.float32(((1 << bits) - 1) / 255.0)
+        top, dtype = (1 << bits) - 1, (np.uint8 if bits == 8 else np.uint16)
         images = []
         o = self.optics
         for bg, t in zip(self.backgrounds, self.transmission(samples), strict=True):
@@ -228,5 +235,7 @@ class Renderer:
             if noise:
                 sd = np.sqrt(o.read_noise**2 + o.shot_noise * np.maximum(img, 0))
                 img = img + sd * self.rng.standard_normal(img.shape, dtype=np.float32)
-            images.append(np.clip(np.rint(img), 0, 255).astype(np.uint8))
+            if bits != 8:
+                img = img * scale
+            images.append(np.clip(np.rint(img), 0, top).astype(dtype))
         return images

@@ -135,7 +135,7 @@ def test_read_backgrounds_names_the_problem(tmp_path):
 def test_generate_vary_records_the_draw(tmp_path):
     bgs = read_backgrounds(Path(__file__).resolve().parents[2] / "sample_data" / "backgrounds")
     out = generate_movie(tmp_path / "m", GenerateOptions(
-        scenario="hover", frames=3, seed=2, vary=6, pin=False, video=False,
+        scenario="hover", frames=3, seed=2, vary=6, pin=False, movie_format="png",
         backgrounds=bgs), progress=False)
     info = json.loads((out / "truth.json").read_text())
     d = draw_variation(6)

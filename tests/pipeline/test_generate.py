@@ -68,7 +68,7 @@ def test_truth_angles_follow_the_scenario(pitch_up):
 
 def test_generation_is_deterministic(tmp_path):
     opts = GenerateOptions(scenario="hover", frames=12, seed=9, image_size=(256, 256),
-                           video=False)
+                           movie_format="png")
     a = generate_movie(tmp_path / "a", opts, progress=False)
     b = generate_movie(tmp_path / "b", opts, progress=False)
     assert (a / "truth.csv").read_text() == (b / "truth.csv").read_text()
@@ -78,7 +78,7 @@ def test_generation_is_deterministic(tmp_path):
         for x, y in zip(fa, fb, strict=True):
             np.testing.assert_array_equal(x, y)
     c = generate_movie(tmp_path / "c", GenerateOptions(scenario="hover", frames=12, seed=10,
-                                                       image_size=(256, 256), video=False),
+                                                       image_size=(256, 256), movie_format="png"),
                        progress=False)
     assert (a / "truth.csv").read_text() != (c / "truth.csv").read_text()
 
@@ -110,3 +110,62 @@ def test_simulate_cli(tmp_path):
     res = CliRunner().invoke(cli, ["simulate", "--pulse", "1", "--deflection", "3", "-o",
                                    str(out)])
     assert res.exit_code == 2
+
+
+
+_CINE_ARGS = ["--frames", "6", "--pulse", "9000", "--image-size", "96x80", "--pre-ms", "0.5",
+              "--seed", "4"]
+
+
+def test_generate_cine(tmp_path):
+    """``--format cine``: 12-bit Phantom files numbered from the trigger (2 frames before the
+    onset here), the onset in movie.toml and the same numbers in truth.csv."""
+    from pipeline.cinefile import read_cine_info
+
+    out = tmp_path / "cine12"
+    r = CliRunner().invoke(cli, ["generate", str(out), *_CINE_ARGS, "--format", "cine",
+                                 "--trigger-offset", "-2"])
+    assert r.exit_code == 0, r.output
+    assert sorted(p.name for p in out.glob("*.cine")) == ["xy.cine", "xz.cine", "yz.cine"]
+    onset = 4  # 0.5 ms at 8000 fps
+    for name in ("xy", "xz", "yz"):
+        info = read_cine_info(out / f"{name}.cine")
+        assert (info.first_image_no, info.image_count) == (-onset + 2, 6)
+        assert (info.bit_count, info.real_bpp, info.fps, info.exposure_ns) == (16, 12, 8000.0,
+                                                                             20_000)
+        assert (info.width, info.height) == (96, 80)
+    meta = tomllib.loads((out / "movie.toml").read_text())
+    assert "fps" not in meta and meta["onset_frame"] == 2  # the files record the rate
+    truth = pd.read_csv(out / "truth.csv")
+    np.testing.assert_array_equal(truth.frame, np.arange(-2, 4))
+    np.testing.assert_allclose(truth.t_ms, (truth.frame - 2) / 8.0)
+    info = json.loads((out / "truth.json").read_text())
+    assert (info["onset_frame"], info["first_frame"], info["format"]) == (2, -2, "cine")
+    assert info["cine"]["real_bpp"] == 12 and info["cine"]["trigger_offset_frames"] == -2
+    bad = CliRunner().invoke(cli, ["generate", str(tmp_path / "x"), "--trigger-offset", "3"])
+    assert bad.exit_code == 2 and "--trigger-offset needs --format cine" in bad.output
+
+
+def test_generate_cine_is_the_png_movie_read_back_exactly(tmp_path):
+    """pims reads back the PNG movie's frames from an 8-bit .cine, and the same picture on a
+    12-bit scale from a 12-bit one; the onset triggers the cameras (no onset_frame)."""
+    pytest.importorskip("pims")
+    from pipeline.movies import CineReader
+
+    for name, extra in [("png", ["--format", "png"]),
+                        ("cine8", ["--format", "cine", "--cine-bits", "8"]),
+                        ("cine12", ["--format", "cine"])]:
+        r = CliRunner().invoke(cli, ["generate", str(tmp_path / name), *_CINE_ARGS, *extra])
+        assert r.exit_code == 0, (name, r.output)
+    for name in ("xy", "xz", "yz"):
+        png = list(iter_frames(tmp_path / "png" / name))
+        with CineReader(tmp_path / "cine8" / f"{name}.cine") as r8, \
+                CineReader(tmp_path / "cine12" / f"{name}.cine") as r12:
+            assert (r8.first_frame, r8.bit_depth, r8.dtype) == (-4, 8, np.uint8)
+            assert (r12.first_frame, r12.bit_depth, r12.dtype) == (-4, 12, np.uint16)
+            for i in range(6):
+                np.testing.assert_array_equal(r8.read(i), png[i])
+                diff = r12.read(i).astype(float) - png[i].astype(float) * 4095 / 255
+                assert np.abs(diff).max() <= 4095 / 255 / 2 + 0.5
+    meta = tomllib.loads((tmp_path / "cine8" / "movie.toml").read_text())
+    assert "fps" not in meta and "onset_frame" not in meta  # the files and trigger say

@@ -2,8 +2,10 @@
 
 The default set checks the bundled sample movie as ``hullrec process`` made it (one run,
 shared with the other tests: ``sample_outputs`` in tests/conftest.py); ``-m slow`` adds a
-generated 256 × 256 movie, the five scenarios at full size, a noise-free short movie, a fly of
-the ``--vary`` family without a pin, a fly leaving the view and the exhaustive carve.
+generated 256 × 256 movie (12-bit Phantom .cine files triggered after the onset), a short .cine
+movie triggered by the pulse with one camera holding extra frames, the five scenarios at full
+size, a noise-free short movie, a fly of the ``--vary`` family without a pin, a fly leaving
+the view and the exhaustive carve.
 """
 
 import json
@@ -20,6 +22,7 @@ from hullrec.config import ReconstructionConfig
 from hullrec.segment import estimate_background
 from pipeline.accuracy import ACCURACY_FLOORS, accuracy
 from pipeline.cli import cli
+from pipeline.errors import InputError
 from pipeline.movies import FrameWriter, VideoReader
 from pipeline.process import process_movie
 from pipeline.sim.generate import GenerateOptions, generate_movie
@@ -33,10 +36,13 @@ FAST = ReconstructionConfig(background_frames=16, hinge_frames=4)
 
 
 def _check_conventions(table: pd.DataFrame, out_dir: Path, movie: Path) -> None:
-    meta = tomllib.loads((movie / "movie.toml").read_text())
-    n = len(pd.read_csv(movie / "truth.csv"))
+    meta = json.loads((movie / "truth.json").read_text())
+    truth = pd.read_csv(movie / "truth.csv")
+    n = len(truth)
     assert tuple(table.columns[:14]) == KINEMATICS_COLUMNS
     assert len(table) == n
+    # the cameras' own frame numbers, as the truth's
+    np.testing.assert_array_equal(table.frame, truth.frame)
     np.testing.assert_allclose(table.t_ms,
                                1000 * (table.frame - meta["onset_frame"]) / meta["fps"])
     for side in ("left", "right"):
@@ -63,10 +69,13 @@ def test_sample_accuracy_within_the_floors(sample_outputs):
 
 @pytest.fixture(scope="module")
 def small_movie(tmp_path_factory):
-    """A short pitch-up movie (onset at 5 ms), 256 x 256 px at 40 µm, default noise and blur."""
+    """A short pitch-up movie (onset at 5 ms), 256 x 256 px at 40 µm, default noise and blur,
+    as 12-bit Phantom .cine files triggered 7 frames after the onset (the onset, frame -7,
+    from movie.toml)."""
     out = tmp_path_factory.mktemp("e2e") / "pitch-up"
     generate_movie(out, GenerateOptions(scenario="pitch-up", frames=160, seed=5,
-                                        image_size=(256, 256)), progress=False)
+                                        image_size=(256, 256), movie_format="cine",
+                                        trigger_offset=7), progress=False)
     return out
 
 
@@ -82,6 +91,94 @@ def test_generated_movie_follows_conventions_within_the_floors(processed, small_
     res, table = processed
     _check_conventions(table, res.out_dir, small_movie)
     _check_accuracy(table, small_movie)
+    assert table.frame.iloc[0] == -47 and table.t_ms.iloc[47 - 7] == 0  # onset: frame -7
+    summary = json.loads((res.out_dir / "summary.json").read_text())
+    assert (summary["onset_frame"], summary["onset_source"]) == (-7, "movie.toml")
+
+
+def _add_frames_at_the_end(path: Path, k: int) -> None:
+    """Rewrite a .cine with its last frame repeated ``k`` more times (a camera that stored a
+    few frames more than the others)."""
+    from pipeline.cinefile import read_cine_info, write_cine
+    from pipeline.movies import CineReader
+
+    info = read_cine_info(path)
+    with CineReader(path) as r:
+        frames = [r.read(i) for i in range(len(r))]
+    write_cine(path, frames + frames[-1:] * k, replace(info, image_count=info.image_count + k))
+
+
+@pytest.mark.slow
+def test_a_cine_movie_triggered_by_the_pulse(tmp_path, caplog):
+    """The lab's format end to end: 12-bit .cine files whose image 0 is the trigger (the
+    pulse onset, not given in movie.toml), one camera with two frames more; kinematics.csv
+    holds the cameras' frame numbers, t = 0 at the trigger, the extra frames are cropped and
+    reported."""
+    import logging
+
+    movie = tmp_path / "cine-up"
+    generate_movie(movie, GenerateOptions(
+        scenario="pitch-up", frames=40, seed=2, image_size=(160, 160), mm_per_px=0.05,
+        pre_ms=2, movie_format="cine", pulse_accel=9000.0), progress=False)
+    assert "onset_frame" not in tomllib.loads((movie / "movie.toml").read_text())
+    _add_frames_at_the_end(movie / "xz.cine", 2)
+    with caplog.at_level(logging.WARNING, logger="pipeline.process"):
+        res = process_movie(movie, tmp_path / "out", config=FAST, max_frame_mismatch=2)
+    assert "camera xz holds 0 frame(s) before and 2 after" in caplog.text
+    table = pd.read_csv(res.out_dir / "kinematics.csv")
+    truth = pd.read_csv(movie / "truth.csv")
+    np.testing.assert_array_equal(table.frame, np.arange(-16, 24))
+    np.testing.assert_array_equal(table.frame, truth.frame)
+    np.testing.assert_allclose(table.t_ms, table.frame / 8.0)  # 8 frames per ms, 0 at frame 0
+    summary = json.loads((res.out_dir / "summary.json").read_text())
+    assert (summary["onset_frame"], summary["onset_source"]) == (0, "trigger")
+    assert (summary["first_frame"], summary["last_frame"]) == (-16, 23)
+    assert summary["frames_cropped"] == {"xz": {"start": 0, "end": 2}}
+    info = json.loads((res.out_dir / "reconstruction.json").read_text())
+    assert info["onset_source"] == "trigger" and info["frames_cropped"] == {
+        "xz": {"start": 0, "end": 2}}
+    assert info["camera_files"]["xz"] == {
+        "file": "xz.cine", "first_frame": -16, "frames": 42, "fps": 8000.0,
+        "exposure_us": 20.0, "bit_depth": 12, "trigger_time": "2015-12-15T00:00:00.000000Z"}
+    acc = accuracy(table, truth)  # aligned by frame number
+    for k in ("position_um", "body_pitch_deg", "body_yaw_deg", "body_roll_deg", "stroke_deg"):
+        assert acc[k] <= ACCURACY_FLOORS[k], (k, acc[k])
+    assert acc["reversed_fraction"] == 0.0
+
+
+def test_cameras_out_of_step_fail_clearly_unless_tolerated(tmp_path, caplog):
+    """A .cine movie whose yz camera stored one frame more: an error naming the cameras and
+    their frames, or with ``--max-frame-mismatch 1`` a warning and the movie goes on (here to
+    the next check: these frames hold no fly)."""
+    import logging
+
+    from calibration import write_calibration
+    from calibration.synthetic import lab_rig
+    from pipeline.cinefile import CineInfo, write_cine
+
+    movie = tmp_path / "steps"
+    movie.mkdir()
+    write_calibration(movie / "calibration.toml", lab_rig(seed=1, size=(64, 48)))
+    rng = np.random.default_rng(1)
+    for cam, n in (("xy", 12), ("xz", 12), ("yz", 13)):
+        write_cine(movie / f"{cam}.cine",
+                   [(2000 + rng.integers(0, 3, (48, 64))).astype(np.uint16) for _ in range(n)],
+                   CineInfo(64, 48, 16, 12, 8000.0, 20000, -5, n))
+    r = CliRunner().invoke(cli, ["process", str(movie), "-o", str(tmp_path / "out")])
+    assert r.exit_code == 1
+    assert ("cameras have different frame counts: xy.cine 12 (frames -5..6), xz.cine 12 "
+            "(frames -5..6), yz.cine 13 (frames -5..7); they may differ by at most 0 frame(s) "
+            "(hullrec process --max-frame-mismatch)") in r.output
+    r = CliRunner().invoke(cli, ["process", str(movie), "-o", str(tmp_path / "out"),
+                                 "--max-frame-mismatch", "1"])
+    assert r.exit_code == 1 and "no fly in view" in r.output
+    assert "different frame counts" not in r.output
+    with caplog.at_level(logging.WARNING, logger="pipeline.process"), \
+            pytest.raises(InputError, match="no fly in view"):
+        process_movie(movie, tmp_path / "out", max_frame_mismatch=1)
+    assert "camera yz holds 0 frame(s) before and 1 after the frames every camera holds " \
+           "(-5..6)" in caplog.text
+    assert not (tmp_path / "out" / "steps").exists()
 
 
 @pytest.mark.slow
