@@ -118,14 +118,20 @@ _CINE_ARGS = ["--frames", "6", "--pulse", "9000", "--image-size", "96x80", "--pr
 
 
 def test_generate_cine(tmp_path):
-    """``--format cine``: 12-bit Phantom files numbered from the trigger (2 frames before the
-    onset here), the onset in movie.toml and the same numbers in truth.csv."""
+    """``--format cine``: pims reads back the PNG movie's frames from an 8-bit .cine (the
+    onset triggers the cameras: no onset_frame), and the same picture on a 12-bit scale from
+    a 12-bit one triggered 2 frames before the onset (onset_frame 2 in movie.toml); truth.csv
+    is numbered as the files are."""
+    pytest.importorskip("pims")
     from pipeline.cinefile import read_cine_info
+    from pipeline.movies import CineReader
 
+    for name, extra in [("png", ["--format", "png"]),
+                        ("cine8", ["--format", "cine", "--cine-bits", "8"]),
+                        ("cine12", ["--format", "cine", "--trigger-offset", "-2"])]:
+        r = CliRunner().invoke(cli, ["generate", str(tmp_path / name), *_CINE_ARGS, *extra])
+        assert r.exit_code == 0, (name, r.output)
     out = tmp_path / "cine12"
-    r = CliRunner().invoke(cli, ["generate", str(out), *_CINE_ARGS, "--format", "cine",
-                                 "--trigger-offset", "-2"])
-    assert r.exit_code == 0, r.output
     assert sorted(p.name for p in out.glob("*.cine")) == ["xy.cine", "xz.cine", "yz.cine"]
     onset = 4  # 0.5 ms at 8000 fps
     for name in ("xy", "xz", "yz"):
@@ -134,8 +140,19 @@ def test_generate_cine(tmp_path):
         assert (info.bit_count, info.real_bpp, info.fps, info.exposure_ns) == (16, 12, 8000.0,
                                                                              20_000)
         assert (info.width, info.height) == (96, 80)
+        png = list(iter_frames(tmp_path / "png" / name))
+        with CineReader(tmp_path / "cine8" / f"{name}.cine") as r8, \
+                CineReader(out / f"{name}.cine") as r12:
+            assert (r8.first_frame, r8.bit_depth, r8.dtype) == (-onset, 8, np.uint8)
+            assert (r12.first_frame, r12.bit_depth, r12.dtype) == (-onset + 2, 12, np.uint16)
+            for i in range(6):
+                np.testing.assert_array_equal(r8.read(i), png[i])
+                diff = r12.read(i).astype(float) - png[i].astype(float) * 4095 / 255
+                assert np.abs(diff).max() <= 4095 / 255 / 2 + 0.5
+    meta = tomllib.loads((tmp_path / "cine8" / "movie.toml").read_text())
+    assert "fps" not in meta and "onset_frame" not in meta  # the files and trigger say
     meta = tomllib.loads((out / "movie.toml").read_text())
-    assert "fps" not in meta and meta["onset_frame"] == 2  # the files record the rate
+    assert "fps" not in meta and meta["onset_frame"] == 2
     truth = pd.read_csv(out / "truth.csv")
     np.testing.assert_array_equal(truth.frame, np.arange(-2, 4))
     np.testing.assert_allclose(truth.t_ms, (truth.frame - 2) / 8.0)
@@ -144,28 +161,3 @@ def test_generate_cine(tmp_path):
     assert info["cine"]["real_bpp"] == 12 and info["cine"]["trigger_offset_frames"] == -2
     bad = CliRunner().invoke(cli, ["generate", str(tmp_path / "x"), "--trigger-offset", "3"])
     assert bad.exit_code == 2 and "--trigger-offset needs --format cine" in bad.output
-
-
-def test_generate_cine_is_the_png_movie_read_back_exactly(tmp_path):
-    """pims reads back the PNG movie's frames from an 8-bit .cine, and the same picture on a
-    12-bit scale from a 12-bit one; the onset triggers the cameras (no onset_frame)."""
-    pytest.importorskip("pims")
-    from pipeline.movies import CineReader
-
-    for name, extra in [("png", ["--format", "png"]),
-                        ("cine8", ["--format", "cine", "--cine-bits", "8"]),
-                        ("cine12", ["--format", "cine"])]:
-        r = CliRunner().invoke(cli, ["generate", str(tmp_path / name), *_CINE_ARGS, *extra])
-        assert r.exit_code == 0, (name, r.output)
-    for name in ("xy", "xz", "yz"):
-        png = list(iter_frames(tmp_path / "png" / name))
-        with CineReader(tmp_path / "cine8" / f"{name}.cine") as r8, \
-                CineReader(tmp_path / "cine12" / f"{name}.cine") as r12:
-            assert (r8.first_frame, r8.bit_depth, r8.dtype) == (-4, 8, np.uint8)
-            assert (r12.first_frame, r12.bit_depth, r12.dtype) == (-4, 12, np.uint16)
-            for i in range(6):
-                np.testing.assert_array_equal(r8.read(i), png[i])
-                diff = r12.read(i).astype(float) - png[i].astype(float) * 4095 / 255
-                assert np.abs(diff).max() <= 4095 / 255 / 2 + 0.5
-    meta = tomllib.loads((tmp_path / "cine8" / "movie.toml").read_text())
-    assert "fps" not in meta and "onset_frame" not in meta  # the files and trigger say

@@ -122,19 +122,25 @@ def test_a_cine_movie_triggered_by_the_pulse(tmp_path, caplog):
         pre_ms=2, movie_format="cine", pulse_accel=9000.0), progress=False)
     assert "onset_frame" not in tomllib.loads((movie / "movie.toml").read_text())
     _add_frames_at_the_end(movie / "xz.cine", 2)
+    settings = tmp_path / "settings.toml"  # FAST, for the command line
+    settings.write_text("[reconstruction]\nbackground_frames = 16\nhinge_frames = 4\n")
+    out = tmp_path / "out"
     with caplog.at_level(logging.WARNING, logger="pipeline.process"):
-        res = process_movie(movie, tmp_path / "out", config=FAST, max_frame_mismatch=2)
+        r = CliRunner().invoke(cli, ["process", str(movie), "-o", str(out), "--config",
+                                     str(settings), "--max-frame-mismatch", "2"])
+    assert r.exit_code == 0, r.output
     assert "camera xz holds 0 frame(s) before and 2 after" in caplog.text
-    table = pd.read_csv(res.out_dir / "kinematics.csv")
+    done = out / movie.name
+    table = pd.read_csv(done / "kinematics.csv")
     truth = pd.read_csv(movie / "truth.csv")
     np.testing.assert_array_equal(table.frame, np.arange(-16, 24))
     np.testing.assert_array_equal(table.frame, truth.frame)
     np.testing.assert_allclose(table.t_ms, table.frame / 8.0)  # 8 frames per ms, 0 at frame 0
-    summary = json.loads((res.out_dir / "summary.json").read_text())
+    summary = json.loads((done / "summary.json").read_text())
     assert (summary["onset_frame"], summary["onset_source"]) == (0, "trigger")
     assert (summary["first_frame"], summary["last_frame"]) == (-16, 23)
     assert summary["frames_cropped"] == {"xz": {"start": 0, "end": 2}}
-    info = json.loads((res.out_dir / "reconstruction.json").read_text())
+    info = json.loads((done / "reconstruction.json").read_text())
     assert info["onset_source"] == "trigger" and info["frames_cropped"] == {
         "xz": {"start": 0, "end": 2}}
     assert info["camera_files"]["xz"] == {
