@@ -336,8 +336,19 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
               show_default=True, help="Exposure for motion blur (µs; 0 = none).")
 @click.option("--legs", is_flag=True, help="Give the fly legs.")
 @click.option("--no-pin", is_flag=True, help="Leave out the magnetic pin.")
-@click.option("--format", "fmt", type=click.Choice(["avi", "png"]), default="avi",
-              show_default=True, help="FFV1 video or PNG folder per camera.")
+@click.option("--format", "fmt", type=click.Choice(["avi", "png", "cine"]), default="avi",
+              show_default=True,
+              help="Per camera: FFV1 video, PNG folder, or uncompressed Phantom .cine "
+                   "(numbered from the trigger, with its frame rate, exposure and bit depth).")
+@click.option("--cine-bits", type=click.Choice(["8", "12", "16"]), default="12",
+              show_default=True,
+              help="Bit depth of a .cine: 8-bit pixels, or 16-bit words holding 12 (as Phantom "
+                   "cameras record) or 16 bits.")
+@click.option("--trigger-offset", type=int, default=0, show_default=True, metavar="FRAMES",
+              help="With --format cine: the cameras are triggered FRAMES frames after the "
+                   "pulse onset (negative: before it); the trigger is image number 0, frames "
+                   "before it are negative. 0: the pulse triggers the cameras and movie.toml "
+                   "gives no onset_frame (hullrec process takes the onset from the trigger).")
 @click.option("--vary", type=int, default=None, metavar="SEED",
               help="Draw the fly (shape, wings, hinges, legs, pin or none), the rig (tilted "
                    "cameras, principal points, focal lengths, image sizes and scales) and the "
@@ -353,7 +364,7 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
 @user_errors
 def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pulse_ms,
              pulse_accel, image_size, mm_per_px, pre_ms, read_noise, shot_noise, exposure_us,
-             legs, no_pin, fmt, vary, background_dir, overwrite):
+             legs, no_pin, fmt, cine_bits, trigger_offset, vary, background_dir, overwrite):
     """Render a synthetic three-camera movie directory with exact ground truth."""
     from .sim.dynamics import Controller
     from .sim.generate import GenerateOptions, generate_movie, read_backgrounds
@@ -365,6 +376,9 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
         if given:
             raise click.UsageError(f"--{given[0].replace('_', '-')} cannot be combined with "
                                    "--vary (the draw sets it)")
+    for name in ("cine_bits", "trigger_offset"):
+        if fmt != "cine" and ctx.get_parameter_source(name) != click.core.ParameterSource.DEFAULT:
+            raise click.UsageError(f"--{name.replace('_', '-')} needs --format cine")
     backgrounds = read_backgrounds(background_dir) if background_dir else None
 
     opts = GenerateOptions(
@@ -374,7 +388,8 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
         optics=replace(Optics(), read_noise=read_noise, shot_noise=shot_noise,
                        exposure_us=exposure_us),
         image_size=image_size, mm_per_px=mm_per_px, pre_ms=pre_ms, legs=legs, pin=not no_pin,
-        video=fmt == "avi", vary=vary, backgrounds=backgrounds,
+        movie_format=fmt, cine_bits=int(cine_bits), trigger_offset=trigger_offset, vary=vary,
+        backgrounds=backgrounds,
     )
     path = generate_movie(out_dir, opts, overwrite=overwrite)
     click.echo(f"wrote {path}")
@@ -400,17 +415,28 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
                    "and every camera file of a movie must be calibrated).")
 @click.option("--export-hull", is_flag=True,
               help="Also save the voxel hull of every frame (OUT/MOVIE/hull/*.npz).")
+@click.option("--max-frame-mismatch", type=click.IntRange(min=0), default=0,
+              show_default=True, metavar="N",
+              help="Frames a camera may hold beyond those every camera of its movie holds, "
+                   "at either end (its first or last frame number differing by up to N); "
+                   "they are left out, with a warning, and listed in summary.json "
+                   "(frames_cropped). 0: the cameras must agree exactly.")
 @user_errors
 def process(paths, out, calibration, config_path, overwrite, workers, scheduler, names,
-            export_hull):
-    """Reconstruct 12-DOF kinematics from movie directories (or folders of them)."""
+            export_hull, max_frame_mismatch):
+    """Reconstruct 12-DOF kinematics from movie directories (or folders of them).
+
+    kinematics.csv's frame is each camera's own frame number (from the trigger, negative
+    before it, for Phantom .cine files); t_ms is 0 at the onset: movie.toml's onset_frame,
+    else the cameras' trigger (.cine), else the first frame."""
     from .batch import process_all
     from .config import read_config
 
     cfg = read_config(config_path)
     outcomes = process_all(paths, out, config=cfg, calibration=calibration,
                            cameras=_names(names), overwrite=overwrite, progress=True,
-                           export_hull=export_hull, workers=workers, scheduler=scheduler)
+                           export_hull=export_hull, workers=workers, scheduler=scheduler,
+                           max_frame_mismatch=max_frame_mismatch)
     width = max(len(o.movie.name) for o in outcomes)
     for o in outcomes:
         click.echo(f"{o.movie.name:{width}s}  {o.status:7s}  {o.message}")
@@ -424,8 +450,8 @@ def process(paths, out, calibration, config_path, overwrite, workers, scheduler,
 @click.argument("kinematics", type=click.Path(dir_okay=False))
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), required=True,
               help="Frames per second of the movie.")
-@click.option("--onset-frame", type=click.IntRange(min=0), required=True,
-              help="Frame of the perturbation onset (t = 0).")
+@click.option("--onset-frame", type=int, required=True,
+              help="Frame number (the table's frame column) of the perturbation onset (t = 0).")
 @click.option("-o", "--output", "out", required=True, type=click.Path(file_okay=False),
               help="Folder for wingbeats.csv and summary.json.")
 @user_errors
@@ -483,8 +509,8 @@ def _pct(v) -> str:
 @click.argument("path", type=click.Path(exists=True))
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Frames per second (default: from OUT/MOVIE/summary.json).")
-@click.option("--onset-frame", type=click.IntRange(min=0), default=None,
-              help="Frame of the perturbation onset (default: from summary.json).")
+@click.option("--onset-frame", type=int, default=None,
+              help="Frame number of the perturbation onset (default: from summary.json).")
 @click.option("--baseline-beat", type=click.IntRange(min=0), default=None,
               help="Non-manoeuvring wingbeat to use (index in wingbeats.csv).")
 @click.option("--corrective-beat", type=click.IntRange(min=0), default=None,
