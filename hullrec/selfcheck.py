@@ -31,7 +31,8 @@ import numpy as np
 from .angles import body_rotation, stroke_plane_rotation, wing_vectors
 from .carve import pixels_per_mm
 
-__all__ = ["SUSPECT_SCORE", "body_template", "check_movie", "frame_agreement", "model_masks"]
+__all__ = ["SUSPECT_SCORE", "body_template", "check_movie", "compared_masks", "frame_agreement",
+           "model_masks", "wing_outlines"]
 
 #: A frame whose worst camera agrees less than this with the fitted model is ``suspect``.
 #: (On the family of generated movies, frames with errors beyond the accuracy floors score
@@ -83,6 +84,54 @@ def _planform(length: float, chord_ratio: float, leading_edge_fraction: float,
     return np.concatenate([lead, trail])
 
 
+def wing_outlines(*, position: np.ndarray, rotation: np.ndarray, wings: dict, hinges: dict,
+                  spans: dict, beta: float, chord_ratio: float,
+                  leading_edge_fraction: float, n: int = 24) -> dict[str, np.ndarray]:
+    """Outlines of the posed wing models, lab frame.
+
+    Each wing is the reconstruction's model planform (``chord_ratio`` × span at its widest,
+    ``leading_edge_fraction`` of the local chord ahead of the span axis) from its hinge along
+    the span ``s`` and chord ``c`` of :func:`hullrec.angles.wing_vectors`.
+
+    Parameters
+    ----------
+    position : numpy.ndarray, shape (3,)
+        Body centroid (mm, lab frame).
+    rotation : numpy.ndarray, shape (3, 3)
+        Body frame (columns ``x_b, y_b, z_b``).
+    wings : dict
+        ``{"left": (phi, theta, eta), ...}`` (radians); a wing with a NaN angle or span is
+        left out.
+    hinges : dict
+        Hinges in body coordinates from the centroid (mm).
+    spans : dict
+        Hinge-to-tip length of each wing model (mm).
+    beta : float
+        Stroke-plane angle (radians).
+    chord_ratio, leading_edge_fraction : float
+        The wing model.
+    n : int
+        Points along each edge.
+
+    Returns
+    -------
+    dict of str to numpy.ndarray, shape (2n, 3)
+        Per side: the leading edge from hinge to tip, then the trailing edge back (mm, lab
+        frame); point 0 is the hinge and point ``n - 1`` the tip.
+    """
+    r_sp = stroke_plane_rotation(rotation, beta)
+    out = {}
+    for side, (phi, theta, eta) in wings.items():
+        length = spans.get(side, np.nan)
+        if not (np.isfinite([phi, theta, eta, length]).all()):
+            continue
+        s, c = wing_vectors(phi, theta, eta, r_sp, side)
+        hinge = position + rotation @ np.asarray(hinges[side], float)
+        plan = _planform(length, chord_ratio, leading_edge_fraction, n)
+        out[side] = hinge + plan[:, :1] * s + plan[:, 1:] * c
+    return out
+
+
 def model_masks(projections: np.ndarray, rois, *, position: np.ndarray,
                 rotation: np.ndarray, template: np.ndarray, voxel_mm: float,
                 wings: dict, hinges: dict, spans: dict, beta: float, chord_ratio: float,
@@ -117,16 +166,10 @@ def model_masks(projections: np.ndarray, rois, *, position: np.ndarray,
     list of numpy.ndarray, uint8
     """
     body = position + template @ rotation.T
-    r_sp = stroke_plane_rotation(rotation, beta)
-    outlines = []
-    for side, (phi, theta, eta) in wings.items():
-        length = spans.get(side, np.nan)
-        if not (np.isfinite([phi, theta, eta, length]).all()):
-            continue
-        s, c = wing_vectors(phi, theta, eta, r_sp, side)
-        hinge = position + rotation @ np.asarray(hinges[side], float)
-        plan = _planform(length, chord_ratio, leading_edge_fraction)
-        outlines.append(hinge + plan[:, :1] * s + plan[:, 1:] * c)
+    outlines = list(wing_outlines(position=position, rotation=rotation, wings=wings,
+                                  hinges=hinges, spans=spans, beta=beta,
+                                  chord_ratio=chord_ratio,
+                                  leading_edge_fraction=leading_edge_fraction).values())
     out = []
     for p, (r0, r1, c0, c1) in zip(projections, rois, strict=True):
         m = np.zeros((r1 - r0, c1 - c0), np.uint8)
@@ -149,23 +192,43 @@ def model_masks(projections: np.ndarray, rois, *, position: np.ndarray,
     return out
 
 
+def compared_masks(sil, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The two masks :func:`frame_agreement` compares in one camera's window.
+
+    Parameters
+    ----------
+    sil : hullrec.segment.Silhouettes
+        The camera's silhouettes (legs already taken out).
+    mask : numpy.ndarray, uint8, shape of the window
+        The posed model (:func:`model_masks`).
+
+    Returns
+    -------
+    silhouette, model : numpy.ndarray, uint8, shape of the window
+        The fly's ``full`` silhouette and the model, both without the pin's pixels
+        (``Silhouettes.pin``).
+    """
+    s, (r0, c0) = sil.crop("full")
+    s, m = s.copy(), mask.copy()
+    if sil.pin is not None and len(sil.pin):
+        xy = np.rint(sil.pin).astype(int)
+        inside = (xy[:, 1] - r0 >= 0) & (xy[:, 1] - r0 < s.shape[0]) & \
+            (xy[:, 0] - c0 >= 0) & (xy[:, 0] - c0 < s.shape[1])
+        s[xy[inside, 1] - r0, xy[inside, 0] - c0] = 0
+        m[xy[inside, 1] - r0, xy[inside, 0] - c0] = 0
+    return s, m
+
+
 def frame_agreement(silhouettes, masks: Sequence[np.ndarray]) -> np.ndarray:
     """Dice score of each camera's silhouette against the model mask, shape (n_cams,).
 
     The silhouette is the fly's (``full``) without its thin dark parts (the pin, whose
-    pixels are ``Silhouettes.pin``; legs were already taken out); NaN for an empty view.
+    pixels are ``Silhouettes.pin``; legs were already taken out); NaN for an empty view
+    (:func:`compared_masks`).
     """
     scores = []
-    for sil, m in zip(silhouettes, masks, strict=True):
-        s, (r0, c0) = sil.crop("full")
-        s = s.copy()
-        if sil.pin is not None and len(sil.pin):
-            xy = np.rint(sil.pin).astype(int)
-            inside = (xy[:, 1] - r0 >= 0) & (xy[:, 1] - r0 < s.shape[0]) & \
-                (xy[:, 0] - c0 >= 0) & (xy[:, 0] - c0 < s.shape[1])
-            s[xy[inside, 1] - r0, xy[inside, 0] - c0] = 0
-            m = m.copy()
-            m[xy[inside, 1] - r0, xy[inside, 0] - c0] = 0
+    for sil, mask in zip(silhouettes, masks, strict=True):
+        s, m = compared_masks(sil, mask)
         a, b = int(s.sum()), int(m.sum())
         scores.append(2 * int(np.sum(s & m)) / (a + b) if a + b else np.nan)
     return np.array(scores)
