@@ -112,9 +112,12 @@ def _unexpected(exc: BaseException, trace: Path) -> str:
 
 def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | None = None,
                 calibration=None, cameras=None, overwrite: bool = False,
-                progress: bool = False, export_hull: bool = False) -> MovieOutcome:
+                progress: bool = False, export_hull: bool = False,
+                overlay: bool = False) -> MovieOutcome:
     """Process one movie unless its outputs are complete and current; never raises for bad
-    input (the outcome says what went wrong)."""
+    input (the outcome says what went wrong). With ``overlay``, ``overlay.mp4`` and
+    ``overlay.png`` are drawn too (:mod:`pipeline.overlay`), for a skipped movie only when
+    missing; an overlay that fails is reported in the message and fails no movie."""
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
     trace = out_root / LOG_DIR / f"{movie.name}.traceback.txt"
@@ -129,6 +132,8 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
                     failed = draw_report(out_root / movie.name)
                     msg += f"; report.png not written ({failed})" if failed else \
                         "; report.png redrawn"
+                if overlay and not (out_root / movie.name / "overlay.png").is_file():
+                    msg += _overlay(out_root / movie.name, movie, calibration)
                 return MovieOutcome(movie, "skipped", msg, 0.0)
         res = process_movie(movie, out_root, config=cfg, calibration=calibration,
                             cameras=cameras, progress=progress, export_hull=export_hull)
@@ -147,13 +152,26 @@ def process_one(movie: Path, out_root: Path, *, config: ReconstructionConfig | N
     missing = max(res.missing.get("left", 0), res.missing.get("right", 0))
     msg = (f"{res.n_frames} frames, {res.frames_per_second:.0f} frame sets/s; filled "
            f"{sum(res.filled.values())}, wing missing {missing}")
-    return MovieOutcome(movie, "done", msg, res.seconds)
+    seconds = res.seconds
+    if overlay:
+        t1 = time.perf_counter()
+        msg += _overlay(res.out_dir, movie, calibration)
+        seconds += time.perf_counter() - t1
+    return MovieOutcome(movie, "done", msg, seconds)
+
+
+def _overlay(out_dir: Path, movie: Path, calibration) -> str:
+    """Draw a movie's overlay; the message's end (a failure is logged, never raised)."""
+    from .overlay import draw_overlay
+
+    failed = draw_overlay(out_dir, movie=movie, calibration=calibration)
+    return f"; overlay not written ({failed})" if failed else "; overlay written"
 
 
 def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
                 calibration=None, cameras=None, overwrite: bool = False,
                 progress: bool = False, export_hull: bool = False, workers: int = 1,
-                scheduler: str | None = None) -> list[MovieOutcome]:
+                scheduler: str | None = None, overlay: bool = False) -> list[MovieOutcome]:
     """Process every movie under ``paths`` into ``out_root``; never stops at a failure.
 
     Movies whose outputs are complete and made from the same inputs and settings (a hash in
@@ -162,13 +180,14 @@ def process_all(paths, out_root, *, config: ReconstructionConfig | None = None,
     ``scheduler`` (a Dask distributed scheduler's address, e.g. ``tcp://host:8786``) on that
     cluster's workers, which must see the movies and ``out_root`` at the same paths. The outcomes
     are also written to ``OUT/batch_summary.csv``, and the results of every analysed movie
-    under ``out_root`` to ``OUT/experiment_summary.csv`` and ``.png``.
+    under ``out_root`` to ``OUT/experiment_summary.csv`` and ``.png``. With ``overlay``, each
+    movie's ``overlay.mp4`` and ``overlay.png`` are drawn (:func:`process_one`).
     """
     out_root = Path(out_root)
     movies = find_movies(paths)
     _check_output(out_root)
     kw = dict(config=config, calibration=calibration, cameras=cameras, overwrite=overwrite,
-              export_hull=export_hull)
+              export_hull=export_hull, overlay=overlay)
     if scheduler is not None:
         outcomes = _on_cluster(scheduler, movies, out_root, progress, kw)
     elif workers <= 1 or len(movies) == 1:

@@ -400,9 +400,11 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
                    "and every camera file of a movie must be calibrated).")
 @click.option("--export-hull", is_flag=True,
               help="Also save the voxel hull of every frame (OUT/MOVIE/hull/*.npz).")
+@click.option("--overlay", "overlay", is_flag=True,
+              help="Also draw OUT/MOVIE/overlay.mp4 and overlay.png (as hullrec overlay).")
 @user_errors
 def process(paths, out, calibration, config_path, overwrite, workers, scheduler, names,
-            export_hull):
+            export_hull, overlay):
     """Reconstruct 12-DOF kinematics from movie directories (or folders of them)."""
     from .batch import process_all
     from .config import read_config
@@ -410,7 +412,8 @@ def process(paths, out, calibration, config_path, overwrite, workers, scheduler,
     cfg = read_config(config_path)
     outcomes = process_all(paths, out, config=cfg, calibration=calibration,
                            cameras=_names(names), overwrite=overwrite, progress=True,
-                           export_hull=export_hull, workers=workers, scheduler=scheduler)
+                           export_hull=export_hull, workers=workers, scheduler=scheduler,
+                           overlay=overlay)
     width = max(len(o.movie.name) for o in outcomes)
     for o in outcomes:
         click.echo(f"{o.movie.name:{width}s}  {o.status:7s}  {o.message}")
@@ -599,6 +602,94 @@ def report(path):
         click.echo(f"wrote {write_movie_report(m)}")
     csv, png = write_experiment_report(path)
     click.echo(f"wrote {csv} and {png}")
+
+
+class _FrameRange(click.ParamType):
+    name = "A:B"
+
+    def convert(self, value, param, ctx):
+        if isinstance(value, tuple):
+            return value
+        try:
+            a, b = str(value).split(":")
+            out = (int(a) if a.strip() else None, int(b) if b.strip() else None)
+        except ValueError:
+            self.fail(f"{value!r} is not a frame range like 100:300 (either end may be left "
+                      "out)", param, ctx)
+        if None not in out and out[1] <= out[0]:
+            self.fail(f"{value!r}: the end must come after the start", param, ctx)
+        return out
+
+
+@cli.command()
+@click.argument("out_dir", type=click.Path(file_okay=False))
+@click.option("--movie", "movie_dir", type=click.Path(file_okay=False), default=None,
+              help="The movie directory (default: the one reconstruction.json names).")
+@click.option("--calibration", type=click.Path(dir_okay=False), default=None,
+              help="calibration.toml (default: the one reconstruction.json names, else the "
+                   "movie's).")
+@click.option("--frames", "frame_range", type=_FrameRange(), default=None,
+              help="Only the frames A to B-1 (kinematics.csv frame numbers; A: or :B for an "
+                   "open end) in the video.")
+@click.option("--every", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Every N-th frame in the video.")
+@click.option("--scale", type=click.FloatRange(min=0.25, max=8), default=1.0,
+              show_default=True, help="Enlargement of the camera images in the video.")
+@click.option("--format", "fmt", type=click.Choice(["mp4", "avi"]), default="mp4",
+              show_default=True,
+              help="mp4: MPEG-4 Part 2 (overlay.mp4); avi: Motion JPEG (overlay.avi).")
+@click.option("--fps", "play_fps", type=click.FloatRange(min=1, max=240), default=30.0,
+              show_default=True, help="Playback rate of the video (frames per second).")
+@click.option("--worst", type=click.IntRange(min=0, max=48), default=12, show_default=True,
+              help="Frames on the contact sheet overlay.png.")
+@user_errors
+def overlay(out_dir, movie_dir, calibration, frame_range, every, scale, fmt, play_fps, worst):
+    """Draw the fitted fly over the footage: OUT/MOVIE/overlay.mp4 and overlay.png.
+
+    OUT_DIR is a movie's output folder (hullrec process). The video shows the cameras side by
+    side with the body axis (yellow, tail to head), the head (red), the dorsal direction
+    (green), the wing hinges (white) and the wing models (left blue, right orange), and above
+    them the frame number, time, quality flags, status and fit_score. overlay.png shows the
+    frames with the lowest fit_score: per camera, silhouette and model together (green),
+    silhouette only (red), model only (blue).
+    """
+    from .overlay import write_overlay
+
+    res = write_overlay(out_dir, movie=movie_dir, calibration=calibration, frames=frame_range,
+                        every=every, scale=scale, fmt=fmt, fps=play_fps, worst=worst,
+                        progress=True)
+    click.echo(f"wrote {res.video} ({res.frames} frames)")
+    how = "lowest fit_score" if res.ranking == "fit_score" else \
+        "no fit_score: worst status and quality flags"
+    shown = ", ".join(map(str, res.sheet_frames)) or "none"
+    click.echo(f"wrote {res.sheet} (frames {shown}; {how})")
+
+
+@cli.command("export-mesh")
+@click.argument("out_dir", type=click.Path(file_okay=False))
+@click.option("--frame", type=int, required=True, help="A frame number of kinematics.csv.")
+@click.option("-o", "--output", "output", type=click.Path(dir_okay=False), default=None,
+              help="The .glb or .ply file (default: OUT/MOVIE/frame_NNNNNN.glb).")
+@click.option("--hull", is_flag=True,
+              help="Add the frame's voxels (cubes) from OUT/MOVIE/hull/ (hullrec process "
+                   "--export-hull).")
+@click.option("--units", type=click.Choice(["mm", "m"]), default="mm", show_default=True,
+              help="Unit of the coordinates (glTF viewers take metres).")
+@click.option("--body-length", "body_length", type=click.FloatRange(min=0, min_open=True),
+              default=None, help="Length of the schematic body (mm; default 2.4).")
+@user_errors
+def export_mesh(out_dir, frame, output, hull, units, body_length):
+    """Write one frame's fitted fly as a 3D file (.glb or .ply) for any 3D viewer.
+
+    In the lab frame (z up): the body as the default morphology's ellipsoids at the measured
+    position and attitude (its shape is not measured), the wings as the fitted wing models
+    at the frame's angles, and with --hull the frame's voxels.
+    """
+    from .mesh import write_mesh
+
+    res = write_mesh(out_dir, frame, output, hull=hull, units=units,
+                     body_length_mm=body_length)
+    click.echo(f"wrote {res.path} (frame {res.frame}: {', '.join(res.parts)}; {res.units})")
 
 
 def main() -> None:
