@@ -95,13 +95,16 @@ class ViewGeometry:
 
 @dataclass(frozen=True)
 class OverlayResult:
-    """What :func:`write_overlay` wrote."""
+    """What :func:`write_overlay` wrote: the two files, the video's frame count, the contact
+    sheet's frames (worst first), how they were ranked (``fit_score`` or ``flags``) and each
+    panel's Dice score of silhouette against model (per frame, per camera)."""
 
     video: Path
     sheet: Path
     frames: int
     sheet_frames: tuple
     ranking: str
+    sheet_scores: tuple = ()
 
 
 def _project(p: np.ndarray, x: np.ndarray) -> np.ndarray:
@@ -669,7 +672,8 @@ def write_overlay(out_dir: str | os.PathLike, *, movie: str | os.PathLike | None
     atomic_write_bytes(sheet_path, _sheet_png(panels, ranking, fitted.name, threshold))
     return OverlayResult(video=video_path, sheet=sheet_path, frames=len(rows),
                          sheet_frames=tuple(int(table.iloc[k]["frame"]) for k in chosen),
-                         ranking=ranking)
+                         ranking=ranking,
+                         sheet_scores=tuple(tuple(v[2] for v in p["views"]) for p in panels))
 
 
 def draw_overlay(out_dir: str | os.PathLike, **kwargs) -> str | None:
