@@ -51,8 +51,8 @@ __all__ = ["OVERLAY_FORMATS", "OverlayResult", "ViewGeometry", "agreement_image"
 log = logging.getLogger(__name__)
 
 #: Video formats: suffix and OpenCV fourcc. ``mp4v`` (MPEG-4 Part 2 in .mp4) is written by
-#: opencv-python-headless's own FFmpeg and opens in VLC, mpv, QuickTime and Windows players;
-#: Motion JPEG in .avi is the fallback.
+#: opencv-python-headless's own FFmpeg (H.264 is not) and opens in VLC, mpv and most desktop
+#: players; Motion JPEG in .avi is the fallback.
 OVERLAY_FORMATS = {"mp4": (".mp4", "mp4v"), "avi": (".avi", "MJPG")}
 
 #: Colours (BGR, OpenCV): body axis, head, dorsal direction, hinges, left and right wing.

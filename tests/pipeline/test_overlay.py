@@ -21,6 +21,7 @@ from hullrec.angles import body_rotation
 from hullrec.carve import projection_matrices
 from hullrec.config import ReconstructionConfig
 from hullrec.segment import estimate_background, fit_segmenter
+from pipeline import overlay
 from pipeline.cli import cli
 from pipeline.errors import InputError
 from pipeline.fitted import Pose, WingModel, frame_pose, read_fitted_movie
@@ -43,6 +44,14 @@ from pipeline.sim.flymodel import FlyModel
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "pitch-up"
 CAMS = ("xy", "xz", "yz")
 N = 16
+
+
+@pytest.fixture(autouse=True)
+def _few_template_frames(request, monkeypatch):
+    """The body template from 4 frames instead of 48 (speed), except in the slow test, which
+    must reproduce the self-check."""
+    if request.node.get_closest_marker("slow") is None:
+        monkeypatch.setattr(overlay, "TEMPLATE_FRAMES", 4)
 
 
 @pytest.fixture(scope="module")
