@@ -9,9 +9,10 @@ camera's bit depth do not matter:
   covers in every sampled frame (a hovering body) are filled by a grey-level closing of the
   background, which leaves smooth illumination (convex upper level sets) unchanged.
 - **contrast** ``c = 1 - I / (g B)``, with ``g`` a per-frame gain (flicker of the lights).
-- **levels**: the fly's pixels fall in two classes, wings and body (Otsu); the *full*
-  silhouette keeps pixels above half the wing contrast (an unbiased edge for the wings), the
-  *dark* silhouette pixels above the midpoint of the contrast of two overlapping wings and
+- **levels**: the fly's pixels fall in two classes, wings and body (Otsu), each level a peak
+  of the contrast histogram (a peak of a thin part darker than the body, a pin, is not the
+  body's: :func:`_body_level`); the *full* silhouette keeps pixels above half the wing
+  contrast (an unbiased edge for the wings), the *dark* silhouette pixels above the midpoint of the contrast of two overlapping wings and
   that of the body (body and pin without the translucent wings, even where wings overlap),
   and the *body* silhouette is the dark one opened by a disk wider than the pin, so that the
   pin is not part of the body. What the opening removed and is not thin (a small head on a
@@ -241,8 +242,7 @@ def fit_segmenter(frames: np.ndarray, background: np.ndarray, *, open_px: int,
     # other make a darker one (in a side view it can be the larger).
     width = max(2 * noise, 0.02)
     wing = _lowest_peak(fly[fly <= split], width) if np.any(fly <= split) else split
-    body = _lowest_peak(fly[fly > split], width, lowest=False) if np.any(fly > split) \
-        else split
+    body = _body_level(c[:: max(1, len(c) // 12)], fly, split, wing, width)
     return levels_segmenter(b, wing, body, noise=noise, floor=floor, open_px=open_px,
                             full_fraction=full_fraction,
                             unknown=unknown if unknown.any() else None)
@@ -277,32 +277,85 @@ def pool_wing_levels(segmenters, full_fraction: float = 0.5, tolerance: float = 
             for s in segmenters]
 
 
-def _lowest_peak(values: np.ndarray, width: float, lowest: bool = True,
-                 prominence: float = 0.25) -> float:
-    """The lowest (or, with ``lowest=False``, the highest) peak of a histogram of ``values``.
+def _peaks(values: np.ndarray, width: float, prominence: float = 0.25) -> list[float]:
+    """Peaks of a histogram of ``values``, ascending.
 
     Peaks are local maxima of the histogram (bins of ``width``, smoothed over three bins,
     which also evens out the comb of quantised images) at least ``prominence`` times as
-    high as the tallest; the peak is refined by a parabola.
+    high as the tallest; each is refined by a parabola.
     """
     lo = float(values.min())
     n = max(1, int(np.ceil((float(values.max()) - lo) / width)))
     if n < 3:
-        return float(np.median(values))
+        return [float(np.median(values))]
     counts, edges = np.histogram(values, bins=n, range=(lo, lo + n * width))
     smooth = np.convolve(np.pad(counts.astype(float), 2, mode="constant"),
                          [1 / 9, 2 / 9, 3 / 9, 2 / 9, 1 / 9], mode="valid")
     padded = np.pad(smooth, 1, mode="constant")
     peak = (smooth >= padded[:-2]) & (smooth >= padded[2:]) & \
         (smooth >= prominence * smooth.max())
-    idx = np.flatnonzero(peak)
-    k = int(idx[0] if lowest else idx[-1])
-    shift = 0.0
-    if 0 < k < n - 1:
-        a, b, c = smooth[k - 1], smooth[k], smooth[k + 1]
-        denom = a - 2 * b + c
-        shift = float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5)) if denom < 0 else 0.0
-    return float(edges[k] + width * (0.5 + shift))
+    out = []
+    for k in np.flatnonzero(peak):
+        shift = 0.0
+        if 0 < k < n - 1:
+            a, b, c = smooth[k - 1], smooth[k], smooth[k + 1]
+            denom = a - 2 * b + c
+            shift = float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5)) if denom < 0 else 0.0
+        out.append(float(edges[k] + width * (0.5 + shift)))
+    return out
+
+
+def _lowest_peak(values: np.ndarray, width: float, lowest: bool = True,
+                 prominence: float = 0.25) -> float:
+    """The lowest (or, with ``lowest=False``, the highest) peak of a histogram of ``values``
+    (:func:`_peaks`)."""
+    peaks = _peaks(values, width, prominence)
+    return peaks[0] if lowest else peaks[-1]
+
+
+def _thickness(contrast: np.ndarray, level: float) -> float:
+    """Median over frames ``(K, H, W)`` of the largest inscribed radius (px) of the pixels
+    with contrast above ``level``."""
+    radii = []
+    for c in contrast:
+        m = (c > level).astype(np.uint8)
+        if m.any():
+            radii.append(float(cv2.distanceTransform(m, cv2.DIST_L2, 3).max()))
+    return float(np.median(radii)) if radii else 0.0
+
+
+def _body_level(contrast: np.ndarray, fly: np.ndarray, split: float, wing: float,
+                width: float, thin_ratio: float = 0.5) -> float:
+    """The body's contrast: the highest clear peak above the wing/body split, unless that
+    peak belongs to a thin part.
+
+    The pin can be darker than the body (a steel pin against a slightly translucent body),
+    and a thick one makes a peak of its own, above the split or with the body below it. The
+    pixels above the midpoint between the highest peak and the next lower one (above the
+    wing's) are then the pin alone: their largest inscribed radius is the pin's half-width,
+    much less than that of the pixels of the lower peak and above (the body with its pin).
+    When it is less than ``thin_ratio`` times that, the lower peak is the body's.
+
+    Parameters
+    ----------
+    contrast : numpy.ndarray, shape (K, H, W)
+        Contrast of sampled frames (a few are enough).
+    fly : numpy.ndarray
+        The fly's contrasts (all frames).
+    split, wing, width : float
+        The wing/body split, the wing's level and the histogram's bin width.
+    """
+    above = fly[fly > split]
+    if not above.size:
+        return split
+    hi = _peaks(above, width)[-1]
+    below = fly[(fly > wing + 2 * width) & (fly < hi - 2 * width)]
+    if below.size < 20:
+        return hi
+    lo = _peaks(below, width)[-1]
+    if _thickness(contrast, 0.5 * (hi + lo)) < thin_ratio * _thickness(contrast, lo - width):
+        return lo
+    return hi
 
 
 def dark_background(frames: np.ndarray, background: np.ndarray, *, min_snr: float = 20.0,

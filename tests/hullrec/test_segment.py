@@ -191,3 +191,27 @@ def test_a_small_head_stays_body_while_the_pin_does_not():
     assert body[head].all()
     assert not body[15:40, 55:70].any()  # the pin stays out
     assert (body >= opened).all() and (body <= dark).all()
+
+
+def test_a_pin_darker_than_the_body_does_not_set_the_body_level(rng):
+    """A thick steel pin (transmission 0.05) on a translucent body (0.3) makes a peak of its
+    own above the body's; the body level is still the body's, so the body is dark."""
+    h, w = 120, 160
+    yy, xx = np.mgrid[0:h, 0:w]
+    frames, bodies = [], []
+    for k in range(30):
+        cx = 50 + k
+        body = ((xx - cx) / 16) ** 2 + ((yy - 65) / 9) ** 2 <= 1
+        pin = np.zeros((h, w), np.uint8)
+        cv2.line(pin, (cx, 60), (cx - 12, 8), 1, 5)
+        ang = 2 * np.pi * k / 9
+        wing = (((xx - cx - 22 * np.cos(ang)) / 13) ** 2
+                + ((yy - 65 - 22 * np.sin(ang)) / 4) ** 2 <= 1) & ~body
+        t = np.where(pin > 0, 0.05, np.where(body, 0.3, np.where(wing, 0.55, 1.0)))
+        frames.append(np.clip(200 * t + rng.normal(0, 1.5, t.shape), 0, 255).astype(np.uint8))
+        bodies.append(body)
+    frames = np.array(frames)
+    seg = fit_segmenter(frames, estimate_background(frames), open_px=7)
+    assert seg.body_contrast == pytest.approx(0.7, abs=0.04)
+    s = segment(frames[10], seg)
+    assert s.dark[bodies[10]].mean() > 0.98
