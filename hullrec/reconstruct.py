@@ -41,6 +41,7 @@ __all__ = [
     "fit_reconstructor",
     "flip_parts",
     "folded_lines",
+    "line_hinges",
     "locate_fly",
     "orient_axis",
     "orient_frames",
@@ -489,50 +490,58 @@ def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
     return total / len(items)
 
 
+def line_hinges(samples: list) -> dict:
+    """Each wing's hinge (body coordinates, mm) as the point nearest to all its sampled span
+    lines (hull tip along the wing's axis, :func:`hullrec.track.fit_hinge`), the frames read
+    consistently (:func:`orient_frames`): the start of :func:`fit_hinges`."""
+    out = {}
+    for side, items in _wing_items(samples).items():
+        tips = np.array([rot.T @ (w.tip - c) for c, rot, w, _ in items])
+        dirs = np.array([rot.T @ w.axis for c, rot, w, _ in items])
+        h0 = fit_hinge(tips, dirs)
+        if not np.isfinite(h0).all():
+            h0 = np.median([rot.T @ (w.root - c) for c, rot, w, _ in items], axis=0)
+        out[side] = h0
+    return out
+
+
 def fit_hinges(recon: FrameReconstructor, samples: list, start: dict | None = None,
                steps=(0.08, 0.04, 0.02)) -> dict:
     """Wing hinges in body coordinates from sampled frame sets.
 
-    First each frame's reading of head and tail and of the dorsal side, and the point nearest
-    to all the hull's span lines (tip along the wing's axis), jointly (:func:`orient_frames`);
-    then a coordinate search that maximises how well the wing model (of
-    ``recon.wing_planform``), turned about the span from that hinge to the hull tip, fits the
-    silhouettes (:func:`hullrec.wingfit.fit_chord`). ``start`` (hinges found before) replaces
-    the span lines' estimate.
+    From ``start`` (default :func:`line_hinges`), a coordinate search that maximises how well
+    the wing model (of ``recon.wing_planform``), turned about the span from that hinge to the
+    hull tip, fits the silhouettes (:func:`hullrec.wingfit.fit_chord`).
     """
     per_side = _wing_items(samples)
+    start = start if start is not None else line_hinges(samples)
     hinges = {}
     for side, items in per_side.items():
-        if start is not None:
-            h0 = np.asarray(start[side], float)
-        else:
-            tips = np.array([rot.T @ (w.tip - c) for c, rot, w, _ in items])
-            dirs = np.array([rot.T @ w.axis for c, rot, w, _ in items])
-            h0 = fit_hinge(tips, dirs)
-            if not np.isfinite(h0).all():
-                h0 = np.median([rot.T @ (w.root - c) for c, rot, w, _ in items], axis=0)
-
         def score(h, items=items):
             return _wing_score(recon, items, h, recon.wing_planform)
 
-        hinges[side] = _refine_hinge(h0, score, steps)
+        hinges[side] = _refine_hinge(np.asarray(start[side], float), score, steps)
     return hinges
 
 
 #: Bounds of the measured planform: chord ratio (maximum chord / span) and leading-edge share.
 PLANFORM_BOUNDS = ((0.12, 0.5), (0.0, 0.5))
+#: The coarse grid of :func:`fit_planform` (within the bounds).
+PLANFORM_GRID = (np.arange(0.16, 0.45, 0.06), np.arange(0.05, 0.5, 0.1))
 
 
-def fit_planform(recon: FrameReconstructor, samples: list, hinges: dict,
-                 steps=((0.04, 0.1), (0.02, 0.05))) -> tuple[tuple[float, float], float]:
+def fit_planform(recon: FrameReconstructor, samples: list, hinges: dict, *,
+                 start: tuple[float, float] | None = None,
+                 steps=((0.02, 0.05),)) -> tuple[tuple[float, float], float]:
     """The wing planform that best explains the movie's silhouettes.
 
     The wing model's two shape numbers, the chord ratio (maximum chord over span) and the
-    share of the chord ahead of the hinge-to-tip line, are searched one after the other
-    (coordinate search within :data:`PLANFORM_BOUNDS`, from the configuration's values) for the
-    best mean fit of both wings, each turned per frame about its span from its hinge. A share
-    ``f`` and ``1 - f`` describe the same wing turned over, so the share is kept ≤ 0.5 (the
-    leading edge is the edge nearer the hinge-to-tip line).
+    share of the chord ahead of the hinge-to-tip line, are chosen for the best mean fit of
+    both wings, each turned per frame about its span from its hinge: without ``start``, the
+    best of the grid :data:`PLANFORM_GRID`, then (and from ``start``) a coordinate search by
+    ``steps`` within :data:`PLANFORM_BOUNDS`. A share ``f`` and ``1 - f`` describe the same
+    wing turned over, so the share is kept ≤ 0.5 (the leading edge is the edge nearer the
+    hinge-to-tip line).
 
     Returns
     -------
@@ -542,23 +551,21 @@ def fit_planform(recon: FrameReconstructor, samples: list, hinges: dict,
         The mean fit (0..1) it reaches.
     """
     per_side = _wing_items(samples)
+    seen = {}
 
-    def score(pf):
-        return float(np.mean([_wing_score(recon, items, hinges[side], pf)
-                              for side, items in per_side.items()]))
-
-    cfg = recon.config
-    best = (float(np.clip(cfg.chord_ratio, *PLANFORM_BOUNDS[0])),
-            float(np.clip(cfg.leading_edge_fraction, *PLANFORM_BOUNDS[1])))
-    seen = {best: score(best)}
-
-    def trial(pf):
+    def trial(pf, every=1):
         pf = tuple(round(float(np.clip(v, *b)), 4) for v, b in zip(pf, PLANFORM_BOUNDS,
                                                                    strict=True))
-        if pf not in seen:
-            seen[pf] = score(pf)
+        if (pf, every) not in seen:
+            seen[pf, every] = float(np.mean([_wing_score(recon, items[::every], hinges[side],
+                                                         pf)
+                                             for side, items in per_side.items()]))
         return pf
 
+    if start is None:  # the grid on every other sampled frame (its steps are coarse)
+        start = max((trial((cr, f), 2) for cr in PLANFORM_GRID[0] for f in PLANFORM_GRID[1]),
+                    key=lambda pf: seen[pf, 2])
+    best = trial(start)
     for step in steps:
         moved = True
         while moved:
@@ -568,10 +575,10 @@ def fit_planform(recon: FrameReconstructor, samples: list, hinges: dict,
                     pf = list(best)
                     pf[k] += sgn * step[k]
                     pf = trial(pf)
-                    if seen[pf] > seen[best] + 1e-4:
+                    if seen[pf, 1] > seen[best, 1] + 1e-4:
                         best, moved = pf, True
                         break
-    return best, seen[best]
+    return best, seen[best, 1]
 
 
 def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.ndarray]],
@@ -631,12 +638,14 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
     samples = [first[i] if recon.use_pin else recon(frame_sets[i], keep_silhouettes=True)
                for i in range(0, len(idx), step)]
     samples = [r for r in samples if r.status == "ok"]
-    hinges = fit_hinges(recon, samples)
-    # the planform from the silhouettes, then the hinges again with it
-    planform, _ = fit_planform(recon, samples, hinges)
+    # the planform from the silhouettes (a coarse grid at the span lines' hinges), the hinges
+    # with it, and the planform refined at those
+    start = line_hinges(samples)
+    planform, _ = fit_planform(recon, samples, start, steps=())
     recon = replace(recon, planform=planform)
-    return replace(recon, hinges=fit_hinges(recon, samples, start=hinges,
-                                            steps=(0.04, 0.02)))
+    recon = replace(recon, hinges=fit_hinges(recon, samples, start=start))
+    planform, _ = fit_planform(recon, samples, recon.hinges, start=planform)
+    return replace(recon, planform=planform)
 
 
 def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,

@@ -478,8 +478,9 @@ def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
     if n <= 1:
         return opened
     dist = cv2.distanceTransform(residue, cv2.DIST_L2, 3)
+    inside = np.flatnonzero(labels)
     r = np.zeros(n)
-    np.maximum.at(r, labels.ravel(), dist.ravel())
+    np.maximum.at(r, labels.ravel()[inside], dist.ravel()[inside])
     area = stats[:, cv2.CC_STAT_AREA].astype(float)
     keep = (r >= max(2.0, open_px / 4)) & (area < max_thinness * np.pi * r ** 2)
     keep[0] = False
