@@ -12,8 +12,9 @@ camera's bit depth do not matter:
 - **levels**: the fly's pixels fall in two classes, wings and body (Otsu), each level a peak
   of the contrast histogram (a peak of a thin part darker than the body, a pin, is not the
   body's: :func:`_body_level`); the *full* silhouette keeps pixels above half the wing
-  contrast (an unbiased edge for the wings), the *dark* silhouette pixels above the midpoint of the contrast of two overlapping wings and
-  that of the body (body and pin without the translucent wings, even where wings overlap),
+  contrast (an unbiased edge for the wings), the *dark* silhouette pixels above the midpoint
+  of the contrast of two overlapping wings and that of the body (body and pin without the
+  translucent wings, even where wings overlap),
   and the *body* silhouette is the dark one opened by a disk wider than the pin, so that the
   pin is not part of the body. What the opening removed and is not thin (a small head on a
   narrow neck, a rounded abdomen tip: a piece about as wide as it is long) is put back, so

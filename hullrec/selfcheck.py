@@ -24,7 +24,8 @@ orientation has its own cues (:mod:`hullrec.track`).
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import cv2
 import numpy as np
@@ -32,13 +33,41 @@ import numpy as np
 from .angles import body_rotation, stroke_plane_rotation, wing_vectors
 from .carve import pixels_per_mm
 
-__all__ = ["SUSPECT_SCORE", "body_template", "check_movie", "compared_masks", "frame_agreement",
-           "model_masks", "wing_outlines"]
+__all__ = ["SUSPECT_SCORE", "FlyView", "body_template", "check_movie", "compared_masks",
+           "frame_agreement", "model_masks", "wing_outlines"]
 
 #: A frame whose worst camera agrees less than this with the fitted model is ``suspect``.
 #: (On the family of generated movies, frames with errors beyond the accuracy floors score
 #: lower; see docs/architecture.md, "Self-check".)
 SUSPECT_SCORE = 0.75
+
+
+@dataclass(frozen=True, eq=False)
+class FlyView:
+    """One camera's fly silhouette as the self-check compares it, kept compactly from the
+    per-frame pass (so that the check need not read and segment the movie again): the
+    segmented window ``roi`` ``(r0, r1, c0, c1)``, the ``full`` mask inside it as packed bits,
+    and the pin's pixels (``Silhouettes.pin``). It stands in for a
+    :class:`hullrec.segment.Silhouettes` in :func:`compared_masks`."""
+
+    roi: tuple[int, int, int, int]
+    bits: np.ndarray
+    pin: np.ndarray | None
+
+    @classmethod
+    def of(cls, sil) -> FlyView:
+        """The view of one camera's :class:`hullrec.segment.Silhouettes`."""
+        m, (r0, c0) = sil.crop("full")
+        roi = (r0, r0 + m.shape[0], c0, c0 + m.shape[1])
+        return cls(roi, np.packbits(m.astype(bool), axis=None), sil.pin)
+
+    def crop(self, name: str = "full") -> tuple[np.ndarray, tuple[int, int]]:
+        """The ``full`` mask (uint8 0/1) of the window, and the window's (row, col) offset."""
+        if name != "full":
+            raise KeyError(f"a FlyView keeps the full silhouette only, not {name!r}")
+        r0, r1, c0, c1 = self.roi
+        n = (r1 - r0) * (c1 - c0)
+        return np.unpackbits(self.bits, count=n).reshape(r1 - r0, c1 - c0), (r0, c0)
 
 
 def body_template(points: Sequence[np.ndarray], centroids: np.ndarray, rotations: np.ndarray,
@@ -241,7 +270,8 @@ def _project(p: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = np.pi / 4,
-                progress=None) -> np.ndarray:
+                progress=None, views: Mapping[int, Sequence[FlyView]] | None = None
+                ) -> np.ndarray:
     """Agreement of every frame's fitted model with its silhouettes.
 
     Parameters
@@ -258,6 +288,9 @@ def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = 
         Stroke-plane angle (radians).
     progress : callable, optional
         Wraps the frame range (e.g. a tqdm bar).
+    views : mapping of int to list of FlyView, optional
+        Frames' silhouettes kept from the per-frame pass; other frames are read and
+        segmented again.
 
     Returns
     -------
@@ -274,8 +307,9 @@ def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = 
     for i in frames:
         if not (np.isfinite(kin.position[i]).all() and np.isfinite(rot[i]).all()):
             continue
-        images = read(i)
-        sil = recon.silhouettes(images, kin.position[i])
+        sil = views.get(i) if views is not None else None
+        if sil is None:
+            sil = recon.silhouettes(read(i), kin.position[i])
         masks = model_masks(recon.projections, [s.roi for s in sil],
                             position=kin.position[i], rotation=rot[i],
                             template=template, voxel_mm=cfg.voxel_mm,

@@ -34,7 +34,7 @@ from hullrec.angles import body_rotation
 from hullrec.config import ReconstructionConfig
 from hullrec.reconstruct import FrameReconstructor, fit_reconstructor
 from hullrec.segment import BackgroundError
-from hullrec.selfcheck import SUSPECT_SCORE, body_template, check_movie
+from hullrec.selfcheck import SUSPECT_SCORE, FlyView, body_template, check_movie
 from hullrec.track import Kinematics, track
 
 from .errors import InputError
@@ -94,12 +94,15 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     bar = tqdm(frames, desc=movie.name, unit="frame", disable=None if progress else True,
                leave=False)
     prev = None
+    views = {}
     for i in bar:
         r = rec(movie.read(i), prev_axis=prev,
-                keep_hull=hull_dir is not None or i in template_frames)
+                keep_hull=hull_dir is not None or i in template_frames, keep_silhouettes=True)
         prev = r.parts.axis if r.status == "ok" else None
         parts.append(r.parts)
         status.append(r.status)
+        if r.silhouettes is not None:  # for the self-check (a few kB per frame)
+            views[i] = [FlyView.of(s) for s in r.silhouettes]
         if r.hull is not None and i in template_frames and r.status == "ok":
             template_points[i] = r.hull.points[r.hull.body]
         if hull_dir is not None and r.hull is not None:
@@ -111,7 +114,7 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
         raise InputError(f"{movie.path}: no fly found in any frame "
                          f"({', '.join(sorted(set(status)))})")
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges)
-    kin = self_check(kin, rec, movie, parts, template_points, progress=progress)
+    kin = self_check(kin, rec, movie, parts, template_points, progress=progress, views=views)
     kin = _flag_orientation(kin)
     t3 = time.perf_counter()
     return kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1, "self_check": t3 - t2}
@@ -146,9 +149,11 @@ def _flag_orientation(kin: Kinematics) -> Kinematics:
 
 
 def self_check(kin: Kinematics, rec: FrameReconstructor, movie: Movie, parts,
-               template_points: dict, *, progress: bool = False) -> Kinematics:
+               template_points: dict, *, progress: bool = False,
+               views: dict | None = None) -> Kinematics:
     """The fitted model projected back onto every frame's silhouettes
-    (:mod:`hullrec.selfcheck`); frames that agree too little become ``suspect``."""
+    (:mod:`hullrec.selfcheck`; ``views``: those kept from the per-frame pass, others are read
+    again); frames that agree too little become ``suspect``."""
     idx = sorted(template_points)
     rot = body_rotation(kin.yaw[idx], kin.pitch[idx], kin.roll[idx]) if idx else np.empty(
         (0, 3, 3))
@@ -160,7 +165,7 @@ def self_check(kin: Kinematics, rec: FrameReconstructor, movie: Movie, parts,
         return tqdm(frames, desc=f"{movie.name} check", unit="frame",
                     disable=None if progress else True, leave=False)
 
-    scores = check_movie(rec, movie.read, kin, template, progress=bar)
+    scores = check_movie(rec, movie.read, kin, template, progress=bar, views=views)
     with np.errstate(invalid="ignore"):
         worst = np.nanmin(np.where(np.isfinite(scores), scores, np.inf), axis=1)
     # (a frame with a part missing disagrees where that part is; it is flagged already)

@@ -87,3 +87,22 @@ def test_body_template_is_where_the_samples_agree(rng):
     assert {tuple(v) for v in np.rint(t / 0.05).astype(int)} == \
         {tuple(v) for v in np.rint(body / 0.05).astype(int)}
     assert len(body_template([], np.empty((0, 3)), np.empty((0, 3, 3)), 0.05)) == 0
+
+
+def test_a_kept_view_compares_as_its_silhouettes(rng):
+    """The compact view kept from the per-frame pass gives the same masks as the
+    silhouettes it was made from (window, full mask, pin pixels)."""
+    from hullrec.segment import Silhouettes
+    from hullrec.selfcheck import FlyView, compared_masks
+
+    full = np.zeros((60, 80), np.uint8)
+    full[12:47, 9:71] = rng.integers(0, 2, (35, 62))
+    pin = np.array([[20.0, 15.0], [21.0, 16.0], [75.0, 2.0]])  # the last one off the window
+    sil = Silhouettes(full, full, full, roi=(10, 50, 5, 75), pin=pin)
+    mask = rng.integers(0, 2, (40, 70)).astype(np.uint8)
+    view = FlyView.of(sil)
+    assert view.roi == sil.roi
+    for a, b in zip(compared_masks(view, mask), compared_masks(sil, mask), strict=True):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(KeyError):
+        view.crop("dark")
