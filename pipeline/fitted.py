@@ -4,17 +4,26 @@ in 3D (:mod:`pipeline.mesh`).
 
 The wing model is the one the reconstruction fitted and the self-check projects
 (:func:`hullrec.selfcheck.wing_outlines`): a flat planform of ``chord_ratio`` × span at its
-widest, ``leading_edge_fraction`` of the local chord ahead of the span axis, from each hinge
+widest, ``leading_edge_fraction`` of the local chord ahead of the span axis (the planform
+measured from the movie, ``reconstruction.json`` ``wing_planform``; the settings' values for
+outputs made before it was recorded), from each hinge
 (``hinges_body_mm``) to ``tip_extension`` × the wing's median span (``wing_span_mm``), turned
 by the frame's stroke, deviation and wing pitch about the stroke plane at 45° to the body axis.
 Everything is in the gravity-aligned lab frame of the calibration, in millimetres.
+
+The body is the movie's own, measured: the self-check's body template
+(:func:`hullrec.selfcheck.body_template`), which ``hullrec process`` saves as
+``OUT/MOVIE/body_template.npz`` (:func:`write_body_template`, :func:`read_body_template`).
 """
 
 from __future__ import annotations
 
+import io
 import json
 import math
 import os
+import zipfile
+import zlib
 from dataclasses import dataclass, fields
 from pathlib import Path
 
@@ -29,11 +38,15 @@ from .analysis.files import read_csv
 from .errors import InputError
 from .tables import KINEMATICS_COLUMNS
 
-__all__ = ["STROKE_PLANE", "FittedMovie", "Pose", "WingModel", "frame_pose", "frame_row",
-           "posed_wings", "read_fitted_movie"]
+__all__ = ["STROKE_PLANE", "TEMPLATE_FILE", "BodyTemplate", "FittedMovie", "Pose", "WingModel",
+           "frame_pose", "frame_row", "posed_wings", "read_body_template", "read_fitted_movie",
+           "write_body_template"]
 
 #: Stroke-plane angle to the body axis used by the reconstruction (radians, 45°).
 STROKE_PLANE = math.pi / 4
+
+#: The body template's file in a movie's outputs.
+TEMPLATE_FILE = "body_template.npz"
 
 SIDES = ("left", "right")
 
@@ -58,6 +71,26 @@ class WingModel:
     chord_ratio: float
     leading_edge_fraction: float
     beta: float = STROKE_PLANE
+
+
+@dataclass(frozen=True)
+class BodyTemplate:
+    """The movie's measured body: where most sampled frames agree there is body.
+
+    Attributes
+    ----------
+    points : numpy.ndarray, shape (m, 3)
+        Voxel centres in body coordinates ``(x_b, y_b, z_b)`` relative to the body centroid
+        (mm; on the lattice of ``voxel_mm``); empty when no frame could be used.
+    voxel_mm : float
+        Voxel edge (mm).
+    source : str
+        Where it came from (the file read, or how it was measured), for messages.
+    """
+
+    points: np.ndarray
+    voxel_mm: float
+    source: str = ""
 
 
 @dataclass(frozen=True)
@@ -146,16 +179,20 @@ def read_fitted_movie(out_dir: str | os.PathLike) -> FittedMovie:
                                       if k in known})
         hinges = {s: np.asarray(info["hinges_body_mm"][s], float).reshape(3) for s in SIDES}
         spans = {s: cfg.tip_extension * float(info["wing_span_mm"][s]) for s in SIDES}
-    except (TypeError, ValueError, KeyError) as exc:
-        raise InputError(f"{rj}: bad settings, hinges or spans ({exc})") from None
+        # the planform measured from the movie (outputs made before it: the settings')
+        plan = info.get("wing_planform") or {}
+        chord = float(plan.get("chord_ratio", cfg.chord_ratio))
+        lead = float(plan.get("leading_edge_fraction", cfg.leading_edge_fraction))
+    except (TypeError, ValueError, KeyError, AttributeError) as exc:
+        raise InputError(f"{rj}: bad settings, hinges, spans or wing planform ({exc})") from None
     table = read_csv(out / "kinematics.csv")
     absent = [c for c in KINEMATICS_COLUMNS if c not in table]
     if absent:
         raise InputError(f"{out / 'kinematics.csv'}: no column {', '.join(absent)}")
     if len(table) == 0:
         raise InputError(f"{out / 'kinematics.csv'}: no rows")
-    model = WingModel(hinges=hinges, spans=spans, chord_ratio=cfg.chord_ratio,
-                      leading_edge_fraction=cfg.leading_edge_fraction)
+    model = WingModel(hinges=hinges, spans=spans, chord_ratio=chord,
+                      leading_edge_fraction=lead)
     return FittedMovie(path=out, table=table, info=info, config=cfg, model=model)
 
 
@@ -201,3 +238,40 @@ def posed_wings(pose: Pose, model: WingModel, n: int = 24) -> dict[str, np.ndarr
                          hinges=model.hinges, spans=model.spans, beta=model.beta,
                          chord_ratio=model.chord_ratio,
                          leading_edge_fraction=model.leading_edge_fraction, n=n)
+
+
+def write_body_template(path: str | os.PathLike, template: BodyTemplate) -> None:
+    """Save a body template as ``.npz`` (``points``, float64 (m, 3), body coordinates, mm;
+    ``voxel_mm``), atomically."""
+    from calibration.io import atomic_write_bytes
+
+    buf = io.BytesIO()
+    np.savez_compressed(buf, points=np.asarray(template.points, float).reshape(-1, 3),
+                        voxel_mm=float(template.voxel_mm))
+    atomic_write_bytes(path, buf.getvalue())
+
+
+def read_body_template(path: str | os.PathLike) -> BodyTemplate:
+    """Read a ``body_template.npz`` (:func:`write_body_template`).
+
+    Raises
+    ------
+    InputError
+        The file is missing or unreadable, its points are not (m, 3) finite numbers, or its
+        voxel size is not positive.
+    """
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            points = np.asarray(z["points"], float)
+            voxel = float(z["voxel_mm"])
+    except FileNotFoundError:
+        raise InputError(f"{path}: no body template") from None
+    except (OSError, ValueError, KeyError, EOFError, TypeError, zipfile.BadZipFile,
+            zlib.error) as exc:
+        raise InputError(f"{path}: unreadable body template ({type(exc).__name__})") from None
+    if points.ndim != 2 or points.shape[1] != 3 or not np.isfinite(points).all():
+        raise InputError(f"{path}: body template points are not finite (m, 3) coordinates")
+    if not (np.isfinite(voxel) and voxel > 0):
+        raise InputError(f"{path}: body template voxel_mm is not a positive number")
+    return BodyTemplate(points=points, voxel_mm=voxel, source=str(path))

@@ -13,9 +13,11 @@ Two files in ``OUT/MOVIE`` (docs/conventions.md, "overlay.mp4 and overlay.png"):
 
 The model is the self-check's (:mod:`hullrec.selfcheck`): the movie's own body template (the
 body voxels of 48 frames spread through the movie, carried into body coordinates by the final
-kinematics) and each wing's model planform. The silhouettes are made by the movie's recorded
-segmentation levels (``reconstruction.json``) over a background estimated again from the
-same sampled frames, so the panels show what ``fit_score`` measured.
+kinematics; ``body_template.npz`` as ``hullrec process`` saved it, or measured again for
+outputs made before, :mod:`pipeline.source`) and each wing's measured model planform. The
+silhouettes are made by the movie's recorded segmentation levels (``reconstruction.json``)
+over a background estimated again from the same sampled frames, so the panels show what
+``fit_score`` measured.
 
 Computation (geometry, drawing, ranking) is in pure functions on arrays; only
 :func:`write_overlay` and :func:`draw_overlay` touch files.
@@ -33,16 +35,26 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from calibration import to_z_up
-from hullrec.carve import projection_matrices
 from hullrec.morphology import Morphology
-from hullrec.reconstruct import FrameReconstructor
-from hullrec.segment import Segmenter, dark_background, estimate_background
-from hullrec.selfcheck import body_template, compared_masks, model_masks
+from hullrec.selfcheck import compared_masks, model_masks
 
 from .errors import InputError
-from .fitted import FittedMovie, Pose, WingModel, frame_pose, posed_wings, read_fitted_movie
-from .moviedir import Movie, open_movie
+from .fitted import (
+    TEMPLATE_FILE,
+    Pose,
+    WingModel,
+    frame_pose,
+    posed_wings,
+    read_body_template,
+    read_fitted_movie,
+)
+from .source import (
+    check_rows,
+    measure_body_template,
+    open_source,
+    reader_indices,
+    source_reconstructor,
+)
 
 __all__ = ["OVERLAY_FORMATS", "OverlayResult", "ViewGeometry", "agreement_image",
            "compose_frame", "draw_overlay", "draw_view", "fly_geometry", "rank_frames",
@@ -65,9 +77,6 @@ AGREE_COLOURS = {"both": (0.2, 0.85, 0.2), "silhouette": (0.95, 0.15, 0.15),
 
 #: Length of the dorsal tick from the body centroid along ``z_b`` (mm).
 DORSAL_MM = 0.5
-#: Frames spread through the movie whose body voxels make the body template (as the
-#: self-check of ``hullrec process``).
-TEMPLATE_FRAMES = 48
 HEADER_PX = 40
 
 
@@ -281,32 +290,6 @@ def _header(row: pd.Series, movie: str) -> list[tuple[str, tuple]]:
     return parts
 
 
-def reader_indices(frames: np.ndarray, first_frame: int, n_frames: int) -> np.ndarray:
-    """Reader indices of the ``frame`` numbers of a movie's kinematics table.
-
-    ``kinematics.csv`` has one row per frame of the movie, numbered either from 0 or from the
-    camera's own first frame number (``CameraReader.first_frame``; negative before a trigger
-    for a ``.cine``); the index of frame ``f`` is ``f - first`` for the numbering its first
-    row shows.
-
-    Raises
-    ------
-    ValueError
-        Numbering that is neither, or a table that does not cover the movie.
-    """
-    frames = np.asarray(frames, dtype=np.int64)
-    if len(frames) != n_frames:
-        raise ValueError(f"{len(frames)} rows for a movie of {n_frames} frames")
-    start = int(frames[0])
-    if start not in (first_frame, 0):
-        raise ValueError(f"frames start at {start}, neither 0 nor the camera's first frame "
-                         f"number ({first_frame})")
-    idx = frames - start
-    if not np.array_equal(idx, np.arange(n_frames)):
-        raise ValueError("frames are not consecutive")
-    return idx
-
-
 def rank_frames(table: pd.DataFrame) -> tuple[np.ndarray, str]:
     """Rows of a kinematics table from the worst agreement with the silhouettes up.
 
@@ -386,70 +369,6 @@ def _tight(mask: np.ndarray, roi: tuple[int, int, int, int], margin: int = 6):
 def _dice(s: np.ndarray, m: np.ndarray) -> float:
     a, b = int(s.sum()), int(m.sum())
     return 2 * int(np.sum(s & m)) / (a + b) if a + b else float("nan")
-
-
-# --- reading the movie again -------------------------------------------------------------------
-
-def _rebuild_segmenters(samples: list, levels: dict, names, percentile: float) -> tuple:
-    """The movie's segmenters: a background estimated again from the sampled frames (as
-    :func:`hullrec.reconstruct.fit_reconstructor` does), with the recorded levels."""
-    segs = []
-    for c, name in enumerate(names):
-        frames = np.stack([fs[c] for fs in samples]).astype(np.float32)
-        b = np.maximum(estimate_background(frames, percentile).astype(np.float32), 1e-6)
-        unknown = dark_background(frames, b)
-        lv = levels[name]
-        segs.append(Segmenter(background=b, full_contrast=float(lv["full_contrast"]),
-                              dark_contrast=float(lv["dark_contrast"]),
-                              wing_contrast=float(lv["wing_contrast"]),
-                              body_contrast=float(lv["body_contrast"]),
-                              noise=float(lv["noise"]), open_px=int(lv["open_px"]),
-                              unknown=unknown if unknown.any() else None))
-    return tuple(segs)
-
-
-def _source_path(fitted: FittedMovie, key: str, given) -> Path | None:
-    if given is not None:
-        return Path(given)
-    recorded = fitted.info.get(key)
-    return Path(recorded) if recorded else None
-
-
-def _open_source(fitted: FittedMovie, movie=None, calibration=None) -> Movie:
-    """The movie the outputs were made from (``--movie`` overrides ``reconstruction.json``'s
-    ``movie``; the calibration likewise, else the recorded one, else the movie's own)."""
-    rj = fitted.path / "reconstruction.json"
-    src = _source_path(fitted, "movie", movie)
-    if src is None:
-        raise InputError(f"{rj}: names no movie (give --movie DIR)")
-    if not src.is_dir():
-        raise InputError(f"{src}: the movie of {fitted.path} is not there (moved or deleted?"
-                         " give --movie DIR)")
-    cal = Path(calibration) if calibration is not None else None
-    if cal is None and movie is None and fitted.info.get("calibration"):
-        recorded = Path(fitted.info["calibration"])
-        cal = recorded if recorded.is_file() else None
-    return open_movie(src, cal, fitted.info.get("cameras"))
-
-
-def _template(movie: Movie, recon: FrameReconstructor, table: pd.DataFrame) -> np.ndarray:
-    """The self-check's body template, from the template frames' body voxels (reader index
-    = table row, :func:`reader_indices`)."""
-    n = movie.n_frames
-    want = np.unique(np.linspace(0, n - 1, min(n, TEMPLATE_FRAMES)).round().astype(int))
-    per_cam = [r.sample(want) for r in movie.readers.values()]
-    points, centroids, rots = [], [], []
-    for k, i in enumerate(want):
-        res = recon([fs[k] for fs in per_cam], keep_hull=True)
-        pose = frame_pose(table, int(i))
-        if res.status != "ok" or res.hull is None or not pose.measured:
-            continue
-        points.append(res.hull.points[res.hull.body])
-        centroids.append(res.parts.centroid)
-        rots.append(pose.rotation)
-    if not points:
-        return np.empty((0, 3))
-    return body_template(points, np.array(centroids), np.array(rots), recon.config.voxel_mm)
 
 
 def _body_extent(template: np.ndarray) -> tuple[float, float]:
@@ -561,39 +480,26 @@ def write_overlay(out_dir: str | os.PathLike, *, movie: str | os.PathLike | None
     if every < 1 or scale <= 0 or fps <= 0 or worst < 0:
         raise InputError("every must be ≥ 1, scale and fps positive, worst ≥ 0")
     fitted = read_fitted_movie(out_dir)
-    table, cfg = fitted.table, fitted.config
+    table = fitted.table
     out = fitted.path
     suffix, fourcc = OVERLAY_FORMATS[fmt]
     video_path, sheet_path = out / f"overlay{suffix}", out / "overlay.png"
     rows = _parse_range(frames, table)[::every]
     if not len(rows):
         raise InputError(f"{out / 'kinematics.csv'}: no frame in {frames[0]}:{frames[1]}")
-    with _open_source(fitted, movie, calibration) as src:
-        first = next(iter(src.readers.values())).first_frame
-        try:
-            # the row of a frame is its reader index
-            reader_indices(table["frame"].to_numpy(), first, src.n_frames)
-        except ValueError as exc:
-            raise InputError(f"{out / 'kinematics.csv'} does not match {src.path}: "
-                             f"{exc}") from None
+    with open_source(fitted, movie, calibration) as src:
+        check_rows(fitted, src)  # the row of a frame is its reader index
         names = src.calibration.names
-        levels = fitted.info.get("segmentation") or {}
-        lacking = [n for n in names if n not in levels]
-        if lacking:
-            raise InputError(f"{out / 'reconstruction.json'}: no segmentation levels for "
-                             f"camera {', '.join(lacking)}")
-        level, r_up = to_z_up(src.calibration)
-        proj = projection_matrices(level.dlt)
+        recon = source_reconstructor(fitted, src)
+        proj = recon.projections
         depth = {n: r.bit_depth for n, r in src.readers.items()}
-        _, samples = src.sample(cfg.background_frames)
-        segs = _rebuild_segmenters(samples, levels, names, cfg.background_percentile)
-        del samples
-        pin = fitted.info.get("pin") or {}
-        recon = FrameReconstructor(projections=proj, R_up=r_up, segmenters=segs, config=cfg,
-                                   names=names, use_pin=bool(pin.get("used", True)))
-        template = _template(src, recon, table)
+        saved = out / TEMPLATE_FILE
+        body = read_body_template(saved) if saved.exists() else \
+            measure_body_template(src, recon, table)
+        template = body.points
         extent = _body_extent(template)
-        log.info("%s: body template of %d voxels", fitted.name, len(template))
+        log.info("%s: body template of %d voxels (%s)", fitted.name, len(template),
+                 body.source)
 
         # the video, frame by frame
         tmp = video_path.with_name(f".{video_path.stem}.partial{suffix}")
@@ -650,10 +556,11 @@ def write_overlay(out_dir: str | os.PathLike, *, movie: str | os.PathLike | None
             sil = recon.silhouettes(images, pose.position)
             masks = model_masks(proj, [s.roi for s in sil], position=pose.position,
                                 rotation=pose.rotation, template=template,
-                                voxel_mm=cfg.voxel_mm, wings=pose.wings,
+                                voxel_mm=body.voxel_mm, wings=pose.wings,
                                 hinges=fitted.model.hinges, spans=spans,
-                                beta=fitted.model.beta, chord_ratio=cfg.chord_ratio,
-                                leading_edge_fraction=cfg.leading_edge_fraction)
+                                beta=fitted.model.beta,
+                                chord_ratio=fitted.model.chord_ratio,
+                                leading_edge_fraction=fitted.model.leading_edge_fraction)
             views = []
             for c, name in enumerate(names):
                 s, m = compared_masks(sil[c], masks[c])

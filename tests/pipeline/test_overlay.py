@@ -2,7 +2,8 @@
 video read back, the contact sheet, and its errors.
 
 The fast tests use the first 16 frames of the bundled (generated) sample movie with its exact
-truth written as a processed movie's outputs, so the fitted fly is the rendered one; the
+truth written as a processed movie's outputs (``truth_outputs``, tests/pipeline/conftest.py),
+so the fitted fly is the rendered one; the
 sample as ``hullrec process`` made it is used by the slow test (and by ``process --overlay``).
 """
 
@@ -20,12 +21,11 @@ from calibration import project, read_calibration, to_z_up
 from hullrec.angles import body_rotation
 from hullrec.carve import projection_matrices
 from hullrec.config import ReconstructionConfig
-from hullrec.segment import estimate_background, fit_segmenter
-from pipeline import overlay
+from pipeline import source
 from pipeline.cli import cli
 from pipeline.errors import InputError
 from pipeline.fitted import Pose, WingModel, frame_pose, read_fitted_movie
-from pipeline.movies import FrameWriter, VideoReader
+from pipeline.movies import VideoReader
 from pipeline.overlay import (
     AGREE_COLOURS,
     COLOURS,
@@ -39,7 +39,6 @@ from pipeline.overlay import (
     to_canvas,
     write_overlay,
 )
-from pipeline.sim.flymodel import FlyModel
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "pitch-up"
 CAMS = ("xy", "xz", "yz")
@@ -51,50 +50,7 @@ def _few_template_frames(request, monkeypatch):
     """The body template from 4 frames instead of 48 (speed), except in the slow test, which
     must reproduce the self-check."""
     if request.node.get_closest_marker("slow") is None:
-        monkeypatch.setattr(overlay, "TEMPLATE_FRAMES", 4)
-
-
-@pytest.fixture(scope="module")
-def truth_outputs(tmp_path_factory):
-    """A 16-frame copy of the sample movie, and outputs in the form of ``hullrec process``'s
-    made from its exact truth (kinematics, the rendered fly's hinges and wing model, the
-    segmentation levels of its frames): OUT/MOVIE, the movie."""
-    root = tmp_path_factory.mktemp("overlay")
-    movie = root / "movie"
-    movie.mkdir()
-    shutil.copy(SAMPLE / "calibration.toml", movie)
-    (movie / "movie.toml").write_text("fps = 8000\nonset_frame = 4\n")
-    levels = {}
-    for cam in CAMS:
-        with VideoReader(SAMPLE / f"{cam}.avi") as r:
-            frames = [r.read(i) for i in range(N)]
-        with FrameWriter(movie / f"{cam}.avi") as w:
-            for f in frames:
-                w.write(f)
-        stack = np.stack(frames).astype(np.float32)
-        seg = fit_segmenter(stack, estimate_background(stack), open_px=7)
-        levels[cam] = seg.to_dict()
-    out = root / "out" / "movie"
-    out.mkdir(parents=True)
-    truth = pd.read_csv(SAMPLE / "truth.csv").iloc[:N]
-    table = truth.iloc[:, :14].copy()
-    for part in ("body", "left", "right"):
-        table[f"{part}_quality"] = "measured"
-    table["status"] = "ok"
-    table.loc[5, "left_quality"] = "filled"
-    table.loc[9, "right_quality"] = "suspect"
-    table.to_csv(out / "kinematics.csv", index=False)
-    cfg = ReconstructionConfig()
-    fly = FlyModel()
-    info = {"movie": str(movie), "calibration": str(movie / "calibration.toml"),
-            "cameras": list(CAMS), "frames": N,
-            "hinges_body_mm": {s: fly.hinge_body(s).tolist() for s in ("left", "right")},
-            # the model's span is tip_extension × the recorded one: the rendered 2.5 mm
-            "wing_span_mm": {s: 2.5 / cfg.tip_extension for s in ("left", "right")},
-            "segmentation": levels, "settings": cfg.to_dict(), "pin": {"used": True},
-            "self_check": {"threshold": 0.75}}
-    (out / "reconstruction.json").write_text(json.dumps(info))
-    return out, movie
+        monkeypatch.setattr(source, "TEMPLATE_FRAMES", 4)
 
 
 def _rig():
