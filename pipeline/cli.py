@@ -701,21 +701,35 @@ def overlay(out_dir, movie_dir, calibration, frame_range, every, scale, fmt, pla
                    "--export-hull).")
 @click.option("--units", type=click.Choice(["mm", "m"]), default="mm", show_default=True,
               help="Unit of the coordinates (glTF viewers take metres).")
+@click.option("--schematic-body", "schematic_body", is_flag=True,
+              help="Draw an assumed body (the default morphology's three ellipsoids) instead "
+                   "of the movie's measured one.")
 @click.option("--body-length", "body_length", type=click.FloatRange(min=0, min_open=True),
-              default=None, help="Length of the schematic body (mm; default 2.4).")
+              default=None,
+              help="Length of the schematic body (mm; default 2.4; only with "
+                   "--schematic-body).")
+@click.option("--movie", "movie_dir", type=click.Path(file_okay=False), default=None,
+              help="The movie directory, to measure the body again for outputs made without "
+                   "body_template.npz (default: the one reconstruction.json names).")
+@click.option("--calibration", type=click.Path(dir_okay=False), default=None,
+              help="calibration.toml for that (default: the recorded one, else the movie's).")
 @user_errors
-def export_mesh(out_dir, frame, output, hull, units, body_length):
+def export_mesh(out_dir, frame, output, hull, units, schematic_body, body_length, movie_dir,
+                calibration):
     """Write one frame's fitted fly as a 3D file (.glb or .ply) for any 3D viewer.
 
-    In the lab frame (z up): the body as the default morphology's ellipsoids at the measured
-    position and attitude (its shape is not measured), the wings as the fitted wing models
-    at the frame's angles, and with --hull the frame's voxels.
+    In the lab frame (z up): the movie's own body as measured (the surface of its body
+    template, OUT/MOVIE/body_template.npz, lightly smoothed; for outputs made before that file
+    existed it is measured again from the movie) at the frame's position and attitude, the
+    wings as the fitted wing models at the frame's angles, and with --hull the frame's voxels.
     """
     from .mesh import write_mesh
 
     res = write_mesh(out_dir, frame, output, hull=hull, units=units,
-                     body_length_mm=body_length)
-    click.echo(f"wrote {res.path} (frame {res.frame}: {', '.join(res.parts)}; {res.units})")
+                     schematic_body=schematic_body, body_length_mm=body_length,
+                     movie=movie_dir, calibration=calibration)
+    click.echo(f"wrote {res.path} (frame {res.frame}: {', '.join(res.parts)}; {res.units}; "
+               f"{res.body} body)")
 
 
 def main() -> None:
