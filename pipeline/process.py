@@ -4,8 +4,10 @@ Writes ``OUT/MOVIE/kinematics.csv`` (docs/conventions.md columns, ``frame`` bein
 own frame number, then extra columns: per-part quality, voxel counts and the frame status), the
 analysis (``wingbeats.csv``, ``summary.json``, with the perturbation onset from ``movie.toml``,
 else the cameras' trigger, else the first frame), ``report.png``, and last
-``OUT/MOVIE/reconstruction.json`` (settings, segmentation levels, hinges, spans, filled and
-missing frames, timings, and the input hash; written last, it is the completion marker).
+``OUT/MOVIE/reconstruction.json`` (absolute paths of the movie and calibration, settings,
+segmentation levels, hinges, spans, filled and missing frames, timings, and the input hash;
+written last, it is the completion marker). ``body_template.npz`` keeps the self-check's body
+template (the movie's measured body, for ``hullrec export-mesh`` and ``hullrec overlay``).
 A movie's outputs are replaced as a unit: they are written into a hidden sibling folder
 ``OUT/.MOVIE.partial`` and swapped in by renames once the whole movie succeeded (the old set
 is kept as ``OUT/.MOVIE.old`` until the new one is in place, and put back if a run was killed
@@ -38,6 +40,7 @@ from hullrec.selfcheck import SUSPECT_SCORE, body_template, check_movie
 from hullrec.track import Kinematics, track
 
 from .errors import InputError
+from .fitted import TEMPLATE_FILE, BodyTemplate, write_body_template
 from .moviedir import Movie, open_movie
 from .tables import WINGBEATS_COLUMNS, kinematics_table
 
@@ -76,6 +79,9 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     reconstructor : hullrec.reconstruct.FrameReconstructor
     seconds : dict
         ``fit`` and ``frames`` wall time.
+    template : numpy.ndarray, shape (m, 3)
+        The self-check's body template (:func:`hullrec.selfcheck.body_template`; body
+        coordinates, mm).
     """
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
@@ -111,10 +117,11 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
         raise InputError(f"{movie.path}: no fly found in any frame "
                          f"({', '.join(sorted(set(status)))})")
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges)
-    kin = self_check(kin, rec, movie, parts, template_points, progress=progress)
+    kin, template = self_check(kin, rec, movie, parts, template_points, progress=progress)
     kin = _flag_orientation(kin)
     t3 = time.perf_counter()
-    return kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1, "self_check": t3 - t2}
+    return (kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1, "self_check": t3 - t2},
+            template)
 
 
 def orientation_check(hinges: dict) -> dict:
@@ -146,9 +153,11 @@ def _flag_orientation(kin: Kinematics) -> Kinematics:
 
 
 def self_check(kin: Kinematics, rec: FrameReconstructor, movie: Movie, parts,
-               template_points: dict, *, progress: bool = False) -> Kinematics:
+               template_points: dict, *,
+               progress: bool = False) -> tuple[Kinematics, np.ndarray]:
     """The fitted model projected back onto every frame's silhouettes
-    (:mod:`hullrec.selfcheck`); frames that agree too little become ``suspect``."""
+    (:mod:`hullrec.selfcheck`); frames that agree too little become ``suspect``. Returns the
+    kinematics and the body template used (body coordinates, mm)."""
     idx = sorted(template_points)
     rot = body_rotation(kin.yaw[idx], kin.pitch[idx], kin.roll[idx]) if idx else np.empty(
         (0, 3, 3))
@@ -168,7 +177,7 @@ def self_check(kin: Kinematics, rec: FrameReconstructor, movie: Movie, parts,
     suspect = np.isfinite(worst) & (worst < SUSPECT_SCORE) & complete
     quality = {k: np.where(suspect & (q == "measured"), "suspect", q)
                for k, q in kin.quality.items()}
-    return replace(kin, agreement=scores, quality=quality)
+    return replace(kin, agreement=scores, quality=quality), template
 
 
 def _save_hull(path: Path, result) -> None:
@@ -391,15 +400,15 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
         if hull_dir is not None:
             hull_dir.mkdir()
         try:
-            kin, status, rec, secs = reconstruct_movie(movie, cfg, progress=progress,
-                                                       hull_dir=hull_dir)
+            kin, status, rec, secs, template = reconstruct_movie(
+                movie, cfg, progress=progress, hull_dir=hull_dir)
             table = _table(kin, movie, status)
             n = movie.n_frames
             missing = {k: int(np.sum(kin.quality[k] == "missing")) for k in kin.quality}
             info = {
-                "movie": str(movie.path),
+                "movie": os.path.abspath(movie.path),
                 "input_key": input_key(movie, cfg),
-                "calibration": str(movie.calibration_path),
+                "calibration": os.path.abspath(movie.calibration_path),
                 "cameras": list(rec.names),
                 "frames": n,
                 "fps": movie.fps,
@@ -429,6 +438,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
     try:
         atomic_write_text(stage / "kinematics.csv",
                           table.to_csv(index=False, float_format="%.6g"))
+        write_body_template(stage / TEMPLATE_FILE, BodyTemplate(template, cfg.voxel_mm))
         _analyse(table, stage, movie.fps, movie.onset_frame, movie.info.pulse_ms,
                  movie.name, orientation=info["orientation"], frames=frames_record(movie))
         atomic_write_text(stage / MARKER, json.dumps(info, indent=2) + "\n")  # last

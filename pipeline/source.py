@@ -34,7 +34,7 @@ from hullrec.selfcheck import body_template
 
 from .errors import InputError
 from .fitted import TEMPLATE_FILE, BodyTemplate, FittedMovie, frame_pose, read_body_template
-from .moviedir import Movie, open_movie
+from .moviedir import Movie, is_movie_dir, open_movie
 from .process import TEMPLATE_FRAMES
 
 __all__ = ["TEMPLATE_FRAMES", "check_rows", "find_recorded", "measure_body_template",
@@ -62,7 +62,9 @@ def find_recorded(recorded: str | os.PathLike, out_dir: str | os.PathLike, *,
     Returns
     -------
     Path
-        The first candidate that exists, else the recorded path itself (taken from the
+        The first candidate that exists (for a folder: a movie directory,
+        :func:`pipeline.moviedir.is_movie_dir`, and not ``out_dir`` itself, which bears the
+        movie's name), else the recorded path itself (taken from the
         current folder) for the caller's error message.
     """
     p = Path(recorded)
@@ -71,7 +73,11 @@ def find_recorded(recorded: str | os.PathLike, out_dir: str | os.PathLike, *,
     out = Path(out_dir).absolute()
     for base in (Path.cwd(), out, *out.parents):
         candidate = base / p
-        if candidate.is_dir() if is_dir else candidate.is_file():
+        if is_dir:
+            found = is_movie_dir(candidate) and candidate.resolve() != out.resolve()
+        else:
+            found = candidate.is_file()
+        if found:
             if base != Path.cwd():
                 log.info("%s: the recorded %s is relative; found it as %s", out, p, candidate)
             return candidate

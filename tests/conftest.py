@@ -123,13 +123,15 @@ def without_extras():
 @pytest.fixture(scope="session", autouse=True)
 def _sample_run(request, tmp_path_factory):
     """``hullrec process sample_data/pitch-up -o OUT``, started when the session starts (if a
-    selected test needs it) so that it runs beside the other tests on the second core."""
+    selected test needs it) so that it runs beside the other tests on the second core. Both
+    paths are given relative to the folder it runs in, as a user typing them would."""
     if not any("sample_outputs" in getattr(item, "fixturenames", ())
                for item in request.session.items):
         yield None
         return
     out = tmp_path_factory.mktemp("sample-run") / "out"
-    proc = start_hullrec(["process", SAMPLE, "-o", out], cwd=out.parent)
+    proc = start_hullrec(["process", os.path.relpath(SAMPLE, out.parent), "-o", out.name],
+                         cwd=out.parent)
     yield SimpleNamespace(out=out, proc=proc)
     if proc.poll() is None:  # the session ended first (interrupted, or nothing waited)
         proc.kill()

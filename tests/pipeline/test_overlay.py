@@ -222,6 +222,36 @@ def test_a_moved_movie_is_a_clear_error(truth_outputs, tmp_path):
     assert r.exit_code == 1 and "does not match" in r.output
 
 
+def test_a_relative_record_of_older_outputs_is_found_from_another_folder(truth_outputs,
+                                                                        tmp_path, monkeypatch):
+    """Outputs made when ``reconstruction.json`` recorded the paths as given (``hullrec
+    process movie -o out`` in PROJECT): from another folder the movie is found above
+    OUT/MOVIE (not mistaken for OUT/MOVIE, which bears its name), and the overlay drawn."""
+    from pipeline.source import find_recorded
+
+    out, movie = truth_outputs
+    project = tmp_path / "project"
+    shutil.copytree(movie, project / "movie")
+    copy = project / "out" / "movie"
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("overlay*"))
+    info = json.loads((copy / "reconstruction.json").read_text())
+    info.update(movie="movie", calibration="movie/calibration.toml")
+    (copy / "reconstruction.json").write_text(json.dumps(info))
+    (copy / "overlay.mp4").write_bytes(b"")  # a movie file: OUT/MOVIE looks like a movie
+    elsewhere = tmp_path / "elsewhere"
+    elsewhere.mkdir()
+    monkeypatch.chdir(elsewhere)
+    assert find_recorded("movie", copy, is_dir=True) == project / "movie"
+    assert find_recorded("movie/calibration.toml", copy, is_dir=False) == \
+        project / "movie" / "calibration.toml"
+    assert find_recorded(str(movie), copy, is_dir=True) == movie  # absolute: as it is
+    assert find_recorded("nowhere", copy, is_dir=True) == Path("nowhere")
+    res = write_overlay(copy, frames=(0, 2), worst=1)
+    assert res.frames == 2 and res.video.is_file()
+    monkeypatch.chdir(project)  # from where it was processed: the current folder first
+    assert find_recorded("movie", copy, is_dir=True) == Path.cwd() / "movie"
+
+
 def test_process_overlay_draws_a_missing_overlay(truth_outputs, tmp_path):
     """``hullrec process --overlay`` on a movie whose outputs are current: skipped, and its
     missing overlay drawn; a failing overlay fails no movie."""

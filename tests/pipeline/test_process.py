@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import trimesh
 from click.testing import CliRunner
 
 from hullrec.config import ReconstructionConfig
@@ -23,6 +24,7 @@ from hullrec.segment import estimate_background
 from pipeline.accuracy import ACCURACY_FLOORS, accuracy
 from pipeline.cli import cli
 from pipeline.errors import InputError
+from pipeline.fitted import TEMPLATE_FILE, read_body_template
 from pipeline.movies import FrameWriter, VideoReader
 from pipeline.process import process_movie
 from pipeline.sim.generate import GenerateOptions, generate_movie
@@ -65,6 +67,36 @@ def test_sample_outputs_follow_conventions(sample_outputs):
 
 def test_sample_accuracy_within_the_floors(sample_outputs):
     _check_accuracy(pd.read_csv(sample_outputs.movie / "kinematics.csv"), SAMPLE)
+
+
+def test_sample_outputs_record_absolute_paths_and_the_body(sample_outputs, tmp_path,
+                                                           monkeypatch):
+    """``hullrec process`` was given relative paths: ``reconstruction.json`` names the movie
+    and the calibration absolutely; ``body_template.npz`` holds the self-check's body (the
+    rendered fly, 2.4 mm long), which ``hullrec export-mesh`` run from another folder draws
+    at the frame's pose."""
+    info = json.loads((sample_outputs.movie / "reconstruction.json").read_text())
+    for key, path in (("movie", SAMPLE), ("calibration", SAMPLE / "calibration.toml")):
+        assert Path(info[key]).is_absolute() and Path(info[key]).resolve() == path.resolve()
+    body = read_body_template(sample_outputs.movie / TEMPLATE_FILE)
+    assert body.voxel_mm == info["settings"]["voxel_mm"]
+    np.testing.assert_allclose(body.points / body.voxel_mm, np.rint(body.points / body.voxel_mm),
+                               atol=1e-9)  # on the voxel lattice of the body frame
+    length = np.ptp(body.points[:, 0]) + body.voxel_mm
+    meta = json.loads((SAMPLE / "truth.json").read_text())
+    assert abs(length - meta["morphology"]["body_length_mm"]) < 4 * body.voxel_mm, length
+    assert np.abs(body.points.mean(axis=0)).max() < 2 * body.voxel_mm
+    monkeypatch.chdir(tmp_path)
+    r = CliRunner().invoke(cli, ["export-mesh", str(sample_outputs.movie), "--frame", "200",
+                                 "-o", "f.glb"])
+    assert r.exit_code == 0, r.output
+    assert "measured body" in r.output
+    scene = trimesh.load(tmp_path / "f.glb")
+    mesh = scene.geometry["body"].copy()
+    mesh.apply_transform(scene.graph.get("body")[0])
+    row = pd.read_csv(sample_outputs.movie / "kinematics.csv").set_index("frame").loc[200]
+    np.testing.assert_allclose(mesh.center_mass, [row.x_mm, row.y_mm, row.z_mm],
+                               atol=2 * body.voxel_mm)
 
 
 @pytest.fixture(scope="module")
