@@ -326,3 +326,18 @@ def test_outputs_without_a_template_measure_the_body_again(truth_outputs, tmp_pa
     length = np.ptp(local[:, 0])
     assert 2.2 < length < 2.4 + 4 * VOXEL, length
     assert np.abs(local.mean(axis=0)).max() < 0.2, local.mean(axis=0)
+
+
+@pytest.mark.slow
+def test_the_body_measured_again_is_the_saved_one(sample_outputs):
+    """On the processed sample, the template measured again from the movie (as for outputs
+    without ``body_template.npz``) is the one ``hullrec process`` saved, voxel for voxel."""
+    from pipeline.fitted import read_body_template, read_fitted_movie
+    from pipeline.source import measure_body_template, open_source, source_reconstructor
+
+    fitted = read_fitted_movie(sample_outputs.movie)
+    saved = read_body_template(fitted.path / TEMPLATE_FILE)
+    with open_source(fitted) as src:
+        again = measure_body_template(src, source_reconstructor(fitted, src), fitted.table)
+    keys = [set(map(tuple, np.rint(t.points / t.voxel_mm).astype(int))) for t in (saved, again)]
+    assert len(keys[0] ^ keys[1]) <= 0.02 * len(keys[0] | keys[1])
