@@ -213,14 +213,14 @@ def movie_body_template(fitted: FittedMovie, movie=None, calibration=None) -> Bo
     if saved.exists():
         template = read_body_template(saved)
     else:
-        log.warning("%s: no %s (outputs made before it was saved); measuring the body template "
-                 "again from the movie", fitted.path, TEMPLATE_FILE)
         try:
             src_cm = open_source(fitted, movie, calibration)
         except InputError as exc:
             raise InputError(f"{fitted.path}: no {TEMPLATE_FILE} to take the body from, and "
                              f"no movie to measure it again ({exc}; or --schematic-body for "
                              "an assumed body)") from None
+        log.warning("%s: no %s (outputs made before it was saved); measuring the body template "
+                    "again from %s", fitted.path, TEMPLATE_FILE, src_cm.path)
         with src_cm as src:
             check_rows(fitted, src)
             template = measure_body_template(src, source_reconstructor(fitted, src),

@@ -316,7 +316,8 @@ def test_outputs_without_a_template_measure_the_body_again(truth_outputs, tmp_pa
     frame = int(table.frame[3])
     with caplog.at_level(logging.WARNING, logger="pipeline.source"):
         res = write_mesh(copy, frame, tmp_path / "f.glb")
-    assert "no body_template.npz (outputs made before it was saved); measuring" in caplog.text
+    assert "no body_template.npz (outputs made before it was saved); measuring the body " \
+           "template again from" in caplog.text
     assert res.body == "measured"
     scene = trimesh.load(tmp_path / "f.glb")
     assert scene.metadata["body_voxels"] > 100
