@@ -220,7 +220,8 @@ def movie_body_template(fitted: FittedMovie, movie=None, calibration=None) -> Bo
                              f"no movie to measure it again ({exc}; or --schematic-body for "
                              "an assumed body)") from None
         log.warning("%s: no %s (outputs made before it was saved); measuring the body template "
-                    "again from %s", fitted.path, TEMPLATE_FILE, src_cm.path)
+                    "again from %s (hullrec process --overwrite saves it)", fitted.path,
+                    TEMPLATE_FILE, src_cm.path)
         with src_cm as src:
             check_rows(fitted, src)
             template = measure_body_template(src, source_reconstructor(fitted, src),
