@@ -455,7 +455,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
         side = d @ normal
         out = []
         for sel in (side > 0, side <= 0):
-            # the wing is one connected piece; a leg (or a ghost of the carving) is apart
+            # the wing is one connected piece: its largest, with any other holding at least
+            # 30 % as many voxels (a wing cut in two by a view that sees it edge-on); a leg or
+            # a ghost of the carving apart from it, smaller, is left out
             sel = np.flatnonzero(sel)
             sel = sel[_largest_group(widx[sel], min_share=0.3)]
             out.append(_wing(wpts[sel], centroid, tip_fraction=tip_fraction,

@@ -649,7 +649,7 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
 
 
 def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
-              min_share: float = 0.25) -> dict:
+              min_share: float = 0.25, ventral_margin_mm: float = 0.05) -> dict:
     """Whether the thin dark part taken for the pin is one: it must lie in the plane of
     symmetry of the wings.
 
@@ -659,7 +659,9 @@ def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
     at least ``min_share`` of the sampled frames, its plane is within ``max_angle_deg``
     (median) of the wings' plane of symmetry (:func:`hullrec.parts.symmetry_normal`), and the
     wing hinges, located with the dorsal side the pin gives (:func:`orient_frames`), come out
-    dorsal of the body centroid: a "pin" on the side away from the hinges is a leg.
+    dorsal of the body centroid: a "pin" on the side away from the hinges (by more than
+    ``ventral_margin_mm``, about two voxels, so that noise around a hinge level with the
+    centroid does not decide) is a leg.
 
     Returns
     -------
@@ -686,7 +688,7 @@ def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,
     elif angle > max_angle_deg:
         used, why = False, (f"the thin dark part lies {angle:.0f}° out of the plane of "
                             "symmetry: not a pin (the roll comes from the wings' symmetry)")
-    elif height is not None and height < 0:
+    elif height is not None and height < -ventral_margin_mm:
         used, why = False, (f"the thin dark part is on the ventral side (the wing hinges lie "
                             f"{-height:.2f} mm below the centroid when it is taken as dorsal): "
                             "a leg, not a pin (the roll comes from the wings' symmetry)")

@@ -315,13 +315,17 @@ def _lowest_peak(values: np.ndarray, width: float, lowest: bool = True,
 
 
 def _thickness(contrast: np.ndarray, level: float) -> float:
-    """Median over frames ``(K, H, W)`` of the largest inscribed radius (px) of the pixels
-    with contrast above ``level``."""
+    """Median over frames ``(K, H, W)`` of the largest inscribed radius (px) of the largest
+    connected piece of the pixels with contrast above ``level`` (the fly's: what is still
+    stays in the background)."""
     radii = []
     for c in contrast:
         m = (c > level).astype(np.uint8)
-        if m.any():
-            radii.append(float(cv2.distanceTransform(m, cv2.DIST_L2, 3).max()))
+        n, labels, stats, _ = cv2.connectedComponentsWithStats(m, connectivity=8)
+        if n > 1:
+            big = 1 + int(np.argmax(stats[1:, cv2.CC_STAT_AREA]))
+            one = (labels == big).astype(np.uint8)
+            radii.append(float(cv2.distanceTransform(one, cv2.DIST_L2, 3).max()))
     return float(np.median(radii)) if radii else 0.0
 
 
@@ -460,7 +464,8 @@ def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
     ``w`` wide. A pin or a leg is a bar several times longer than wide; a head carried on a
     narrow neck, or a rounded end the disk could not fit into, is not. Pieces with thinness
     below ``max_thinness`` and an inscribed radius of at least ``max(2, open_px / 4)`` pixels
-    (not the slivers an opening shaves off every corner) go back into the body.
+    (not the slivers an opening shaves off every corner) that touch the opened mask go back
+    into the body.
 
     Parameters
     ----------
@@ -484,6 +489,10 @@ def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
     np.maximum.at(r, labels.ravel()[inside], dist.ravel()[inside])
     area = stats[:, cv2.CC_STAT_AREA].astype(float)
     keep = (r >= max(2.0, open_px / 4)) & (area < max_thinness * np.pi * r ** 2)
+    # only pieces that touch what the opening kept (a dark blob on its own is not body)
+    touching = np.zeros(n, bool)
+    touching[np.unique(labels[cv2.dilate(opened, np.ones((3, 3), np.uint8)) > 0])] = True
+    keep &= touching
     keep[0] = False
     if not keep.any():
         return opened

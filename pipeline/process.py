@@ -68,6 +68,11 @@ class ProcessResult:
     filled: dict
 
 
+#: Memory (bytes) for the silhouettes kept from the per-frame pass for the self-check (a few
+#: to some tens of kB per frame set); frames beyond it are read and segmented again.
+VIEW_BUDGET_BYTES = 256 * 2**20
+
+
 def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, *,
                       progress: bool = False, hull_dir: Path | None = None):
     """Run the per-frame chain over a whole movie, then the tracking.
@@ -100,15 +105,17 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     bar = tqdm(frames, desc=movie.name, unit="frame", disable=None if progress else True,
                leave=False)
     prev = None
-    views = {}
+    views, kept = {}, 0
     for i in bar:
         r = rec(movie.read(i), prev_axis=prev,
                 keep_hull=hull_dir is not None or i in template_frames, keep_silhouettes=True)
         prev = r.parts.axis if r.status == "ok" else None
         parts.append(r.parts)
         status.append(r.status)
-        if r.silhouettes is not None:  # for the self-check (a few kB per frame)
+        if r.silhouettes is not None and kept < VIEW_BUDGET_BYTES:  # for the self-check
             views[i] = [FlyView.of(s) for s in r.silhouettes]
+            kept += sum(v.bits.nbytes + (0 if v.pin is None else v.pin.nbytes)
+                        for v in views[i])
         if r.hull is not None and i in template_frames and r.status == "ok":
             template_points[i] = r.hull.points[r.hull.body]
         if hull_dir is not None and r.hull is not None:
