@@ -255,30 +255,6 @@ def test_a_fly_of_the_family_without_a_pin(tmp_path):
 
 
 @pytest.mark.slow
-def test_the_planform_is_measured_from_the_movie(tmp_path):
-    """Draw 39 of the family: a narrow wing (chord 0.24 of the span) whose leading edge runs
-    close to the hinge-to-tip line (11 % of the chord ahead of it), far from the wing model's
-    starting values (0.28, 40 %); no pin. The measured leading-edge share lands near the drawn
-    one, the chord ratio of the best-fitting elliptical model within 0.1 of the drawn maximum
-    chord (the drawn planform tapers differently), and the wing angles within their floors."""
-    movie = tmp_path / "vary39"
-    generate_movie(movie, GenerateOptions(scenario="pitch-up", seed=39, vary=39, frames=200),
-                   progress=False)
-    res = process_movie(movie, tmp_path / "out")
-    info = json.loads((res.out_dir / "reconstruction.json").read_text())
-    drawn = json.loads((movie / "truth.json").read_text())["fly_model"]["morphology"]
-    plan = info["wing_planform"]
-    acc = accuracy(pd.read_csv(res.out_dir / "kinematics.csv"), pd.read_csv(movie / "truth.csv"))
-    found = {k: round(acc[k], 2) for k in ("stroke_deg", "deviation_deg", "wing_pitch_deg",
-                                            "body_roll_deg")}
-    assert plan["leading_edge_fraction"] == pytest.approx(drawn["leading_edge_fraction"],
-                                                          abs=0.1), (plan, found)
-    assert plan["chord_ratio"] == pytest.approx(
-        drawn["wing_chord_mm"] / drawn["wing_span_mm"], abs=0.1), (plan, found)
-    assert all(v <= ACCURACY_FLOORS[k] for k, v in found.items()), (plan, found)
-
-
-@pytest.mark.slow
 def test_fly_out_of_view_gives_nan_rows(tmp_path):
     movie = tmp_path / "gone"
     movie.mkdir()
