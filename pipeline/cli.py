@@ -359,12 +359,24 @@ def simulate(controller, ki, kp_ms, delay_ms, mode, limit, pulse_accel, deflecti
               default=None, metavar="DIR",
               help="Real backgrounds, one image per camera (in name order), composited as "
                    "background × transmission (e.g. sample_data/backgrounds).")
+@click.option("--drift-out", "drift_out", type=click.Choice(["xy", "xz", "yz"]), default=None,
+              metavar="CAM",
+              help="The fly drifts steadily out of camera CAM's image (xy, xz or yz) while it "
+                   "stays in the other two: its path moves along CAM's image u axis and CAM "
+                   "is aimed off the volume's centre (principal point moved) so that the "
+                   "body's centroid crosses CAM's right border in mid-movie (truth.json "
+                   "drift). Not with --vary.")
+@click.option("--drift-mm-per-s", "drift_mm_per_s", type=click.FloatRange(min=0, min_open=True),
+              default=None, metavar="SPEED",
+              help="Speed of the --drift-out drift (mm/s; default: 40 % of CAM's field of "
+                   "view over the movie).")
 @click.option("--overwrite", is_flag=True, help="Replace an existing OUT_DIR.")
 @click.pass_context
 @user_errors
 def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mode, pulse_ms,
              pulse_accel, image_size, mm_per_px, pre_ms, read_noise, shot_noise, exposure_us,
-             legs, no_pin, fmt, cine_bits, trigger_offset, vary, background_dir, overwrite):
+             legs, no_pin, fmt, cine_bits, trigger_offset, vary, background_dir, drift_out,
+             drift_mm_per_s, overwrite):
     """Render a synthetic three-camera movie directory with exact ground truth."""
     from .sim.dynamics import Controller
     from .sim.generate import GenerateOptions, generate_movie, read_backgrounds
@@ -376,6 +388,11 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
         if given:
             raise click.UsageError(f"--{given[0].replace('_', '-')} cannot be combined with "
                                    "--vary (the draw sets it)")
+    if drift_out is not None and vary is not None:
+        raise click.UsageError("--drift-out cannot be combined with --vary (the drawn rig is "
+                               "sized to hold the fly's path)")
+    if drift_mm_per_s is not None and drift_out is None:
+        raise click.UsageError("--drift-mm-per-s needs --drift-out CAM")
     for name in ("cine_bits", "trigger_offset"):
         if fmt != "cine" and ctx.get_parameter_source(name) != click.core.ParameterSource.DEFAULT:
             raise click.UsageError(f"--{name.replace('_', '-')} needs --format cine")
@@ -389,7 +406,7 @@ def generate(ctx, out_dir, scenario, frames, fps, seed, ki, kp_ms, delay_ms, mod
                        exposure_us=exposure_us),
         image_size=image_size, mm_per_px=mm_per_px, pre_ms=pre_ms, legs=legs, pin=not no_pin,
         movie_format=fmt, cine_bits=int(cine_bits), trigger_offset=trigger_offset, vary=vary,
-        backgrounds=backgrounds,
+        backgrounds=backgrounds, drift_out=drift_out, drift_mm_per_s=drift_mm_per_s,
     )
     path = generate_movie(out_dir, opts, overwrite=overwrite)
     click.echo(f"wrote {path}")

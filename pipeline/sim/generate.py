@@ -14,6 +14,12 @@ lab's are: the trigger comes ``trigger_offset`` frames after the pulse onset (0:
 triggers the cameras), so the frames before it are negative; ``truth.csv`` carries the same
 numbers. ``movie.toml`` then gives no ``fps`` (the files record it) and, when the trigger is
 the onset, no ``onset_frame`` (the onset is taken from the trigger).
+
+With ``drift_out`` (``hullrec generate --drift-out CAM``) the fly drifts steadily out of one
+camera's image while it stays in the others' (:class:`Drift`): its path gets a constant
+velocity along that camera's image ``u`` axis, and that camera is aimed off the volume's
+centre (its principal point moved along ``u``) so that the body's centroid crosses the image
+border at the middle of the movie. ``truth.csv`` holds the drifted path, exactly.
 """
 
 from __future__ import annotations
@@ -51,7 +57,8 @@ from .scenarios import (
     pulse_for_deflection,
 )
 
-__all__ = ["FORMATS", "GenerateOptions", "generate_movie", "read_backgrounds"]
+__all__ = ["FORMATS", "Drift", "GenerateOptions", "drift_rig", "drift_states", "generate_movie",
+           "plan_drift", "read_backgrounds"]
 
 log = logging.getLogger(__name__)
 
@@ -104,6 +111,12 @@ class GenerateOptions:
     backgrounds : tuple of numpy.ndarray or None
         Real backgrounds, one per camera in calibration order (DN, any size: turned and
         cropped, or enlarged, to each image), composited as background × transmission.
+    drift_out : str or None
+        Name of a camera the fly drifts out of during the movie (:class:`Drift`); not with
+        ``vary``.
+    drift_mm_per_s : float or None
+        Speed of that drift (mm/s); default :data:`DRIFT_FIELD_SHARE` of the camera's field of
+        view over the movie.
     """
 
     scenario: str = "pitch-up"
@@ -124,6 +137,123 @@ class GenerateOptions:
     trigger_offset: int = 0
     vary: int | None = None
     backgrounds: tuple | None = None
+    drift_out: str | None = None
+    drift_mm_per_s: float | None = None
+
+
+#: Default drift of ``--drift-out``: this share of the camera's field of view (its image width
+#: in mm at the fly) over the whole movie.
+DRIFT_FIELD_SHARE = 0.4
+
+
+@dataclass(frozen=True)
+class Drift:
+    """A steady drift of the fly out of one camera's image.
+
+    Attributes
+    ----------
+    camera : str
+        The camera the fly leaves.
+    direction : tuple of float, shape (3,)
+        Unit vector (lab frame) of the drift: the direction in which that camera's image
+        coordinate ``u`` grows fastest at the fly (normal to its line of sight).
+    mm_per_s : float
+        Speed of the drift.
+    t_mid_s : float
+        Time (s from the pulse onset) of the movie's middle, where the drift is zero (the
+        drifted path is still centred in the view).
+    shift_px : float
+        Added to that camera's ``u`` (its principal point moved along ``u``): the fly's
+        centroid lies on the image's right border (``u = width - 0.5``) at ``t_mid_s``.
+    """
+
+    camera: str
+    direction: tuple[float, float, float]
+    mm_per_s: float
+    t_mid_s: float
+    shift_px: float
+
+    def offset(self, t: np.ndarray) -> np.ndarray:
+        """Displacement (mm, lab frame) of the fly at times ``t`` (s), shape (n, 3)."""
+        t = np.atleast_1d(np.asarray(t, dtype=float))
+        return np.outer(self.mm_per_s * (t - self.t_mid_s), self.direction)
+
+    def to_dict(self) -> dict:
+        return {"camera": self.camera, "direction_lab": list(self.direction),
+                "mm_per_s": self.mm_per_s, "t_mid_ms": 1e3 * self.t_mid_s,
+                "shift_px": self.shift_px}
+
+
+def _u_gradient(dlt: np.ndarray, x: np.ndarray) -> tuple[float, np.ndarray]:
+    """Image coordinate ``u`` of point ``x`` (mm) and its gradient (px/mm), for one DLT."""
+    L = np.asarray(dlt, dtype=float)
+    den = L[8:11] @ x + 1.0
+    u = (L[0:3] @ x + L[3]) / den
+    return float(u), (L[0:3] - u * L[8:11]) / den
+
+
+def plan_drift(rig, camera: str, centre: np.ndarray, times_s: np.ndarray,
+               mm_per_s: float | None = None) -> Drift:
+    """The drift that takes the fly out of ``camera``'s image in mid-movie.
+
+    Parameters
+    ----------
+    rig : calibration.Calibration
+        The cameras (OpenCV pixels, mm).
+    camera : str
+        The camera to leave.
+    centre : numpy.ndarray, shape (3,)
+        The fly's centroid (mm) at the middle of the movie, before the drift.
+    times_s : numpy.ndarray, shape (n,)
+        The frames' times (s).
+    mm_per_s : float, optional
+        Speed; default :data:`DRIFT_FIELD_SHARE` of the camera's image width (in mm at
+        ``centre``) over the movie's duration.
+
+    Raises
+    ------
+    InputError
+        An unknown camera, or a speed that is not positive.
+    """
+    names = [c.name for c in rig.cameras]
+    if camera not in names:
+        raise InputError(f"--drift-out {camera}: no such camera (the rig has "
+                         f"{', '.join(names)})")
+    cam = rig.cameras[names.index(camera)]
+    u, grad = _u_gradient(cam.dlt, np.asarray(centre, dtype=float))
+    px_per_mm = float(np.linalg.norm(grad))
+    times_s = np.asarray(times_s, dtype=float)
+    duration = float(times_s[-1] - times_s[0])
+    if mm_per_s is None:
+        mm_per_s = DRIFT_FIELD_SHARE * cam.width / px_per_mm / max(duration, 1e-9)
+    if not (np.isfinite(mm_per_s) and mm_per_s > 0):
+        raise InputError(f"--drift-mm-per-s {mm_per_s:g}: the drift speed must be positive")
+    return Drift(camera=camera, direction=tuple(float(v) for v in grad / px_per_mm),
+                 mm_per_s=float(mm_per_s), t_mid_s=0.5 * float(times_s[0] + times_s[-1]),
+                 shift_px=float(cam.width - 0.5 - u))
+
+
+def drift_rig(rig, drift: Drift):
+    """The rig with the drift's camera aimed off: ``u`` of that camera plus ``shift_px``
+    (an exact change of its DLT: ``L1..L4 += shift · (L9, L10, L11, 1)``)."""
+    from calibration import Calibration
+
+    cams = []
+    for c in rig.cameras:
+        if c.name == drift.camera:
+            L = np.array(c.dlt, dtype=float)
+            L[0:3] += drift.shift_px * L[8:11]
+            L[3] += drift.shift_px
+            c = replace(c, dlt=L)
+        cams.append(c)
+    return Calibration(tuple(cams), up=rig.up, units=rig.units)
+
+
+def drift_states(states, drift: Drift | None):
+    """``states`` (:class:`pipeline.sim.scenarios.FlightStates`) moved by the drift."""
+    if drift is None:
+        return states
+    return replace(states, position=states.position + drift.offset(states.t))
 
 
 _IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".bmp", ".jpg", ".jpeg")
@@ -181,6 +311,11 @@ def _check_format(options: GenerateOptions) -> None:
         raise InputError(f"a .cine of {options.cine_bits} bits: choose 8, 12 or 16")
     if cine and not float(options.fps).is_integer():
         raise InputError(f"--fps {options.fps:g}: a .cine records a whole frame rate (Hz)")
+    if options.drift_out is not None and options.vary is not None:
+        raise InputError("--drift-out cannot be combined with --vary (the drawn rig is sized "
+                         "to hold the fly's path)")
+    if options.drift_mm_per_s is not None and options.drift_out is None:
+        raise InputError("--drift-mm-per-s needs --drift-out CAM")
 
 
 def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
@@ -245,6 +380,13 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
         model = variation.model(pin=options.pin)
         optics = variation.optics
         rig = variation.rig(float(np.ptp(states.position, axis=0).max()))
+    drift = None
+    if options.drift_out is not None:
+        mid = flight_states(result, [0.5 * (t_frames[0] + t_frames[-1])], sc, origin)
+        drift = plan_drift(rig, options.drift_out, mid.position[0], t_frames,
+                           options.drift_mm_per_s)
+        rig = drift_rig(rig, drift)
+        states = drift_states(states, drift)
     backgrounds = None
     if options.backgrounds is not None:
         if len(options.backgrounds) != len(rig.cameras):
@@ -265,6 +407,9 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     kind = (f"lab-like rig, seed {options.seed}" if variation is None
             else f"rig of the family draw --vary {options.vary}")
     vary = "" if variation is None else f" --vary {options.vary}"
+    if drift is not None:
+        vary += f" --drift-out {drift.camera} --drift-mm-per-s {drift.mm_per_s:.4g}"
+        kind += f", {drift.camera} aimed {drift.shift_px:.1f} px off (--drift-out)"
     notes = (f"hullrec generate --scenario {sc.name} --seed {options.seed}{vary}: "
              f"{sc.description}")
     bits = options.cine_bits if cine else 8
@@ -280,7 +425,7 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
         t0 = time.perf_counter()
         for i in tqdm(range(frames), desc=f"render {out.name}", unit="frame",
                       disable=None if progress else True):
-            sub = flight_states(result, t_frames[i] + offsets, sc, origin)
+            sub = drift_states(flight_states(result, t_frames[i] + offsets, sc, origin), drift)
             images = renderer.render([model.pose(sub.state(k)) for k in range(len(offsets))],
                                      light=optics.light(t_frames[i], lamp), bits=bits)
             for w, img in zip(writers, images, strict=True):
@@ -333,6 +478,7 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
             "variation": None if variation is None else variation.to_dict(),
             "real_backgrounds": backgrounds is not None,
             "origin_mm": origin.tolist(),
+            "drift": None if drift is None else drift.to_dict(),
             "optics": optics.to_dict(),
             "cameras": [{"name": c.name, "width": c.width, "height": c.height,
                          "dlt": c.dlt.tolist()} for c in rig.cameras],

@@ -10,6 +10,7 @@ from click.testing import CliRunner
 
 from calibration import project, read_calibration
 from pipeline.cli import cli
+from pipeline.errors import InputError
 from pipeline.movies import iter_frames
 from pipeline.sim.generate import GenerateOptions, generate_movie
 from pipeline.tables import KINEMATICS_COLUMNS
@@ -161,3 +162,52 @@ def test_generate_cine(tmp_path):
     assert info["cine"]["real_bpp"] == 12 and info["cine"]["trigger_offset_frames"] == -2
     bad = CliRunner().invoke(cli, ["generate", str(tmp_path / "x"), "--trigger-offset", "3"])
     assert bad.exit_code == 2 and "--trigger-offset needs --format cine" in bad.output
+
+
+def test_generate_drift_out_of_one_camera(tmp_path):
+    """``--drift-out xz``: the path is the undrifted one plus a steady drift along xz's image
+    u axis (exactly), and xz is aimed off so that the true centroid lies on its right border
+    in mid-movie; the fly stays inside the other two images."""
+    args = ["--scenario", "hover", "--frames", "9", "--image-size", "256x256", "--format",
+            "png", "--seed", "2"]
+    for name, extra in (("still", []), ("drift", ["--drift-out", "xz"])):
+        r = CliRunner().invoke(cli, ["generate", str(tmp_path / name), *args, *extra])
+        assert r.exit_code == 0, r.output
+    out = tmp_path / "drift"
+    drift = json.loads((out / "truth.json").read_text())["drift"]
+    assert drift["camera"] == "xz"
+    direction = np.array(drift["direction_lab"])
+    assert direction @ [1.0, 0, 0] > 0.99  # xz's u grows along +x
+    truth, still = pd.read_csv(out / "truth.csv"), pd.read_csv(tmp_path / "still" / "truth.csv")
+    pos = truth[["x_mm", "y_mm", "z_mm"]].to_numpy()
+    moved = pos - still[["x_mm", "y_mm", "z_mm"]].to_numpy()
+    t = truth.t_ms.to_numpy() / 1e3
+    np.testing.assert_allclose(moved, np.outer(drift["mm_per_s"] * (t - t[4]), direction),
+                               atol=1e-8)
+    angles = [c for c in KINEMATICS_COLUMNS if c.endswith("_deg")]
+    np.testing.assert_allclose(truth[angles], still[angles], atol=1e-8)
+    calib = read_calibration(out / "calibration.toml")
+    uv = {c.name: project(c.dlt, pos) for c in calib.cameras}
+    assert uv["xz"][4, 0] == pytest.approx(255.5, abs=1e-6)  # on the border in mid-movie
+    # default speed: 40 % of the image width over the movie (the hover's own motion is tiny)
+    assert uv["xz"][-1, 0] - uv["xz"][0, 0] == pytest.approx(0.4 * 256, abs=3)
+    for name in ("xy", "yz"):
+        assert ((uv[name] > 40) & (uv[name] < 216)).all()
+        frames = list(iter_frames(out / name))
+        ij = np.rint(uv[name]).astype(int)
+        assert all(f[ij[i, 1], ij[i, 0]] < 0.5 * np.median(f) for i, f in enumerate(frames))
+    xz = list(iter_frames(out / "xz"))
+    ij = np.rint(uv["xz"]).astype(int)
+    assert xz[0][ij[0, 1], ij[0, 0]] < 0.5 * np.median(xz[0])  # in view at first
+    assert uv["xz"][-1, 0] > 256 + 20  # the centroid 20 px beyond the border at the end
+    # the shift is an exact change of the camera: the still rig's xz moved by shift_px
+    still_cal = read_calibration(tmp_path / "still" / "calibration.toml")
+    shifted = project(still_cal.cameras[1].dlt, pos) + np.array([drift["shift_px"], 0.0])
+    np.testing.assert_allclose(uv["xz"], shifted, atol=1e-6)
+    for extra, message in ((["--drift-mm-per-s", "100"], "needs --drift-out"),
+                           (["--drift-out", "xy", "--vary", "3"], "cannot be combined")):
+        bad = CliRunner().invoke(cli, ["generate", str(tmp_path / "x"), "--frames", "9", *extra])
+        assert bad.exit_code == 2 and message in bad.output, bad.output
+    with pytest.raises(InputError, match="no such camera"):
+        generate_movie(tmp_path / "y", GenerateOptions(scenario="hover", frames=3,
+                                                       drift_out="side"), progress=False)
