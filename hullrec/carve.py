@@ -1,13 +1,21 @@
 """Voxel hulls: space carving from silhouettes, coarse to fine.
 
-A voxel is occupied when its centre projects inside the silhouette in every camera. The cube
-around the fly is carved hierarchically: at each coarse level a voxel is kept when, in every
-camera, the silhouette comes within the projected radius of the voxel (a distance transform
-of the silhouette gives that in one look-up), so no voxel that could hold an occupied child is
-lost (the radius reaches the farthest final voxel centre below it); kept voxels are split in
-eight, down to the final voxel size, where centres are tested exactly. The result equals an
-exhaustive carve of the same grid. Cameras are DLT projections (OpenCV pixels) of points in
-the lab frame; nothing assumes orthogonal views or a particular image size.
+A voxel is occupied when its centre projects inside the silhouette in every camera whose image
+holds it. The cube around the fly is carved hierarchically: at each coarse level a voxel is
+kept when, in every camera, the silhouette comes within the projected radius of the voxel (a
+distance transform of the silhouette gives that in one look-up), so no voxel that could hold
+an occupied child is lost (the radius reaches the farthest final voxel centre below it); kept
+voxels are split in eight, down to the final voxel size, where centres are tested exactly.
+The result equals an exhaustive carve of the same grid. Cameras are DLT projections (OpenCV
+pixels) of points in the lab frame; nothing assumes orthogonal views or a particular image
+size.
+
+A voxel whose centre projects outside a camera's image is not carved by that camera: outside
+the image is unknown, not empty (a fly cut by the image border is not cut in 3D), as the
+silhouettes' unknown pixels are (:meth:`hullrec.segment.Silhouettes.carving`). A camera
+whose image the cube misses entirely constrains nothing. But a voxel needs at least two
+cameras whose images hold it (``min_views``): one view alone does not place anything along
+its rays.
 """
 
 from __future__ import annotations
@@ -92,7 +100,7 @@ _CHILDREN = np.array([[i, j, k] for i in (0, 1) for j in (0, 1) for k in (0, 1)]
 
 def carve(projections: np.ndarray, full: Sequence[np.ndarray], *, centre, half_size_mm: float,
           voxel_mm: float = 0.05, levels: int = 5, dark: Sequence[np.ndarray] | None = None,
-          body: Sequence[np.ndarray] | None = None) -> Hull:
+          body: Sequence[np.ndarray] | None = None, min_views: int = 2) -> Hull:
     """Carve the hull of one frame set.
 
     Parameters
@@ -100,7 +108,8 @@ def carve(projections: np.ndarray, full: Sequence[np.ndarray], *, centre, half_s
     projections : numpy.ndarray, shape (n_cams, 3, 4)
         Camera matrices mapping lab-frame mm to OpenCV pixels.
     full : sequence of numpy.ndarray, shape (H, W)
-        Silhouettes (nonzero = fly), one per camera.
+        Silhouettes (nonzero = fly), one per camera; beyond its border an image is unknown
+        (counts as fly).
     centre : array_like, shape (3,)
         Centre of the cube (mm, lab frame).
     half_size_mm : float
@@ -111,6 +120,9 @@ def carve(projections: np.ndarray, full: Sequence[np.ndarray], *, centre, half_s
         Levels of the hierarchy (the top voxel is ``voxel_mm * 2**(levels-1)``).
     dark, body : sequences of masks, optional
         Further silhouettes tested on the final voxels only (see :class:`Hull`).
+    min_views : int
+        A voxel is kept only where at least this many cameras' images hold it (at most the
+        number of cameras).
 
     Returns
     -------
@@ -125,21 +137,33 @@ def carve(projections: np.ndarray, full: Sequence[np.ndarray], *, centre, half_s
     origin = centre - (n_fine - 1) / 2 * voxel_mm  # centre of fine voxel (0, 0, 0)
     p_stack = p.reshape(-1, 4)
 
-    # distance from each pixel to the silhouette, in the window the cube projects to
+    # distance from each pixel to the silhouette, in the window the cube projects to; pixels
+    # beyond the image border count as silhouette (unknown: no evidence that a voxel is empty)
     corners = centre + (n_fine / 2 * voxel_mm) * (2 * _CHILDREN - 1)
     cu, cv_ = _project(p_stack, corners)
-    dist, offs, scales = [], [], []
+    dist, offs, seen, edged = [], [], [], []
+    sizes = np.array([m.shape for m in full], float)  # (H, W) per camera
+    scales = np.array([pixels_per_mm(p[c], centre) for c in range(n_cams)])
+    min_views = min(min_views, n_cams)
     for c in range(n_cams):
         h, w = full[c].shape
-        c0, c1 = max(0, cu[c].min() - 2), min(w, cu[c].max() + 3)
-        r0, r1 = max(0, cv_[c].min() - 2), min(h, cv_[c].max() + 3)
-        if c0 >= c1 or r0 >= r1:
-            return _empty(origin, voxel_mm, n_fine)
-        crop = full[c][r0:r1, c0:c1]
+        c0, c1 = cu[c].min() - 2, cu[c].max() + 3
+        r0, r1 = cv_[c].min() - 2, cv_[c].max() + 3
+        if max(0, c0) >= min(w, c1) or max(0, r0) >= min(h, r1):
+            continue  # the cube is outside this camera's image: it constrains nothing
+        if c0 < 0 or r0 < 0 or c1 > w or r1 > h:
+            edged.append(c)  # the image holds only part of the cube
+        crop = np.ones((r1 - r0, c1 - c0), np.uint8)
+        crop[max(0, r0) - r0:min(h, r1) - r0, max(0, c0) - c0:min(w, c1) - c0] = \
+            full[c][max(0, r0):min(h, r1), max(0, c0):min(w, c1)] > 0
         dist.append(cv2.distanceTransform((crop == 0).astype(np.uint8), cv2.DIST_L2, 5))
         offs.append((r0, c0))
-        scales.append(pixels_per_mm(p[c], centre))
-    scales = np.array(scales)
+        seen.append(c)
+    if len(seen) < min_views:
+        return _empty(origin, voxel_mm, n_fine)
+    # the cameras whose image holds all of the cube hold every voxel: only the others count
+    counted = edged if len(seen) - len(edged) < min_views else []
+    base = len(seen) - len(counted)
 
     idx = np.stack(np.meshgrid(*[np.arange(n_top)] * 3, indexing="ij"), -1).reshape(-1, 3)
     idx = idx.astype(np.int32)
@@ -151,27 +175,43 @@ def carve(projections: np.ndarray, full: Sequence[np.ndarray], *, centre, half_s
         # centres (0.5 + 0.71 px) and the distance transform's approximation
         radius = 1.05 * scales * (size - voxel_mm) * np.sqrt(3) / 2 + 1.3
         keep = np.ones(len(idx), bool)
-        for c in range(n_cams):
-            d = _lookup(dist[c], u[c], v[c], offs[c], fill=np.inf)
+        for k, c in enumerate(seen):
+            d = _lookup(dist[k], u[c], v[c], offs[k], fill=0.0)
             keep &= d <= radius[c]
+        if counted:
+            # whether a final centre below it may fall inside the image (distance of the
+            # projected centre to the image's rectangle within the radius)
+            views = np.full(len(idx), base)
+            for c in counted:
+                du = np.maximum(0, np.maximum(-0.5 - u[c], u[c] - (sizes[c, 1] - 0.5)))
+                dv = np.maximum(0, np.maximum(-0.5 - v[c], v[c] - (sizes[c, 0] - 0.5)))
+                views += np.hypot(du, dv) <= radius[c]
+            keep &= views >= min_views
         idx = (idx[keep, None, :] * 2 + _CHILDREN[None]).reshape(-1, 3)
         if not len(idx):
             return _empty(origin, voxel_mm, n_fine)
     x = origin + idx * voxel_mm
     u, v = _project(p_stack, x)
-    keep = np.ones(len(idx), bool)
+    keep = base + _held(u[counted], v[counted], sizes[counted]) >= min_views
     for c in range(n_cams):
-        keep &= _lookup(full[c], u[c], v[c]) > 0
+        keep &= _lookup(full[c], u[c], v[c], fill=1) > 0
     idx, x, u, v = idx[keep], x[keep], u[:, keep], v[:, keep]
     flags = []
     for masks in (dark, body):
         f = np.ones(len(idx), bool)
         if masks is not None:
             for c in range(n_cams):
-                f &= _lookup(masks[c], u[c], v[c]) > 0
+                f &= _lookup(masks[c], u[c], v[c], fill=1) > 0
         flags.append(f)
     return Hull(points=x, index=idx, origin=origin, voxel_mm=voxel_mm,
                 shape=(n_fine,) * 3, dark=flags[0], body=flags[0] & flags[1])
+
+
+def _held(u: np.ndarray, v: np.ndarray, sizes: np.ndarray) -> np.ndarray:
+    """How many cameras' images hold each rounded projection ``(n_cams, N)``; ``sizes`` is
+    ``(n_cams, 2)``, (H, W) per camera."""
+    h, w = sizes[:, :1], sizes[:, 1:]
+    return np.sum((u >= 0) & (u < w) & (v >= 0) & (v < h), axis=0)
 
 
 def _empty(origin, voxel_mm, n):
@@ -180,17 +220,20 @@ def _empty(origin, voxel_mm, n):
 
 
 def carve_naive(projections: np.ndarray, full: Sequence[np.ndarray], *, centre,
-                half_size_mm: float, voxel_mm: float = 0.05) -> np.ndarray:
+                half_size_mm: float, voxel_mm: float = 0.05, min_views: int = 2) -> np.ndarray:
     """Reference carve: every voxel of the cube tested against every silhouette (numpy).
 
-    For tests and the speed benchmark. Returns the occupied voxel centres ``(N, 3)``.
+    For tests and the speed benchmark; a voxel projecting outside an image is kept by that
+    camera, and needs ``min_views`` images that hold it, as in :func:`carve`. Returns the
+    occupied voxel centres ``(N, 3)``.
     """
     p_stack = np.asarray(projections, dtype=float).reshape(-1, 4)
     n = max(1, int(np.ceil(2 * half_size_mm / voxel_mm - 1e-9)))
     ax = (np.arange(n) - (n - 1) / 2) * voxel_mm
     x = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3) + centre
     u, v = _project(p_stack, x)
-    keep = np.ones(len(x), bool)
+    sizes = np.array([m.shape for m in full], float)
+    keep = _held(u, v, sizes) >= min(min_views, len(full))
     for c in range(len(full)):
-        keep &= _lookup(full[c], u[c], v[c]) > 0
+        keep &= _lookup(full[c], u[c], v[c], fill=1) > 0
     return x[keep]

@@ -88,3 +88,55 @@ def test_levels_do_not_change_the_result(rig, levels):
     a = {tuple(x) for x in np.round(ref.points, 6)}
     b = {tuple(x) for x in np.round(hull.points, 6)}
     assert len(a ^ b) <= 0.02 * len(a)
+
+
+def _points(hull):
+    return {tuple(x) for x in np.round(hull.points / 0.05, 3)}
+
+
+def test_a_voxel_beyond_an_image_border_is_not_carved_by_that_camera(rig):
+    """The image of camera xy ends at the ball's centre: the half of the ball beyond its
+    border is kept (the other two cameras alone carve it), exactly as the exhaustive carve
+    with the same rule; nothing of the uncut hull is lost, and every voxel added projects
+    beyond the border."""
+    centre = np.array([0.3, -0.2, 0.1])
+    masks = _masks(rig, _ball, centre, 0.6)
+    p = projection_matrices(rig.dlt)
+    kw = {"centre": centre, "half_size_mm": 1.2, "voxel_mm": 0.05, "levels": 4}
+    uncut = carve(p, masks, **kw)
+    border = int(np.rint(project(rig.cameras[0].dlt, centre[None])[0, 0]))
+    cut_masks = [masks[0][:, :border], masks[1], masks[2]]  # xy's image ends at column border
+    cut = carve(p, cut_masks, **kw)
+    naive = carve_naive(p, cut_masks, centre=cut.origin + (cut.shape[0] - 1) / 2 * 0.05,
+                        half_size_mm=cut.shape[0] * 0.05 / 2, voxel_mm=0.05)
+    assert _points(cut) == {tuple(x) for x in np.round(naive / 0.05, 3)}
+    assert _points(uncut) <= _points(cut)
+    added = np.array(sorted(_points(cut) - _points(uncut))) * 0.05
+    assert len(added) > 0
+    u = np.rint(project(rig.cameras[0].dlt, added)[:, 0])
+    assert (u >= border).all()
+    # where xy's image still holds the ball it carves as before
+    inside = np.rint(project(rig.cameras[0].dlt, cut.points)[:, 0]) < border
+    assert {tuple(x) for x in np.round(cut.points[inside] / 0.05, 3)} == \
+        {tuple(x) for x in np.round(uncut.points[np.rint(project(
+            rig.cameras[0].dlt, uncut.points)[:, 0]) < border] / 0.05, 3)}
+
+
+def test_a_camera_whose_image_misses_the_cube_constrains_nothing(rig):
+    """xy's image (20 x 20 px) far from the ball's: the hull is the other two cameras'; and a
+    voxel that only one camera's image holds is not kept."""
+    centre = np.array([0.3, -0.2, 0.1])
+    masks = _masks(rig, _ball, centre, 0.6)
+    p = projection_matrices(rig.dlt)
+    kw = {"centre": centre, "half_size_mm": 1.2, "voxel_mm": 0.05, "levels": 4}
+    far = np.zeros((20, 20), np.uint8)  # xy's image: 20 x 20 px, far from the ball's image
+    two = carve(p[1:], masks[1:], **kw)
+    three = carve(p, [far, *masks[1:]], **kw)
+    assert len(two) > 0 and _points(two) == _points(three)
+    # one image alone places nothing along its rays: no voxel is held by a single view
+    assert len(carve(p, [masks[0], far, far], **kw)) == 0
+    ray = carve(p, [masks[0], far, far], **kw, min_views=1)
+    naive = carve_naive(p, [masks[0], far, far], centre=ray.origin + (ray.shape[0] - 1) / 2
+                        * 0.05, half_size_mm=ray.shape[0] * 0.05 / 2, voxel_mm=0.05,
+                        min_views=1)
+    assert len(ray) > len(two) and _points(ray) == {tuple(x) for x in np.round(naive / 0.05, 3)}
