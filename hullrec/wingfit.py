@@ -15,13 +15,14 @@ it matches the silhouette:
 - *recall*: the share of the wing's own silhouette pixels (fly but not body, near the wing)
   that the candidate covers.
 
-Where the candidate lies over the body's silhouette a camera cannot tell whether the wing is
-there (nor where two translucent wings overlap, which look as dark as the body): each
-camera's F1 counts in proportion to the share of the candidate it sees clear of the body, and
-the score is the weighted mean over the cameras. (Points on the body counted as hits would let
-a candidate gain by turning into the body in a camera looking along the span, a bias of
-several degrees towards 90° pitch at mid-stroke.) Views where the wing has almost no pixels
-of its own count through precision only. A coarse sweep over 360° (the planform sits behind
+Where the candidate lies over the body's silhouette, or beyond the image's border, a camera
+cannot tell whether the wing is there (nor where two translucent wings overlap, which look as
+dark as the body): each camera's F1 counts in proportion to the share of the candidate it sees
+clear of the body and inside the image, and the score is the weighted mean over the
+cameras. (Points on the body counted as hits would let a candidate gain by turning into the
+body in a camera looking along the span, a bias of several degrees towards 90° pitch at
+mid-stroke.) Views where the wing has almost no pixels of its own count through precision
+only. A coarse sweep over 360° (the planform sits behind
 its span axis, so leading and trailing edge differ) is refined around its best.
 """
 
@@ -103,9 +104,14 @@ def _scorer(projections, full, dark, root, tip, *, chord_ratio, leading_edge_fra
         if len(pts) > max_pixels:  # recall is a share: an even subsample measures it as well
             pts = pts[:: int(np.ceil(len(pts) / max_pixels))]
         # 1 wing, 0 outside the fly, -1 body (the wing may be there or not), on the window
-        # with a border of zeros (outside it: outside the fly, for any candidate)
+        # with a border of zeros (outside it: outside the fly, for any candidate), except
+        # where the window meets the image's border: beyond it nothing is known (-1)
         value = np.zeros((r1 - r0 + 2, c1 - c0 + 2))
         value[1:-1, 1:-1] = np.where(body, -1.0, 1.0 * fly)
+        for edge, at in ((r0 == 0, np.s_[0, :]), (r1 == h, np.s_[-1, :]),
+                         (c0 == 0, np.s_[:, 0]), (c1 == w, np.s_[:, -1])):
+            if edge:
+                value[at] = -1.0
         views.append((value, np.array([c0 - 1.0, r0 - 1.0]), m, j, pts))
     if not views:
         return None

@@ -122,3 +122,22 @@ def test_only_a_rod_is_a_pin():
     assert not ball.pin_found
     for w in (ball.a, ball.b):  # the ball joined neither wing
         assert np.isfinite(w.tip).all() and abs(w.tip[2] - 0.3) < 0.05
+
+
+@pytest.mark.parametrize("phi, eta, cam", [(40, 37, 0), (100, 143, 2)])
+def test_a_wing_cut_by_an_image_border_still_fits(phi, eta, cam):
+    """One camera's image ends half-way along the wing: beyond its border nothing is known,
+    so the fit keeps the true rotation and nearly the score of the whole image (counted as
+    "not fly", the hidden half would cost the true pose about 0.12)."""
+    p, full, dark, frames = _rendered_wing(phi, eta)
+    hinge, s_vec, c_vec = frames["left"]
+    other = frames["right"]
+    tip = hinge + 2.5 * s_vec
+    h = p[cam] @ np.append(0.5 * (hinge + tip), 1.0)
+    col = round(h[0] / h[2])  # the wing runs towards larger u in this camera: its tip is cut
+    whole = fit_chords(p, full, dark, hinge, tip, other=(other[0], other[0] + 2.5 * other[1]))
+    cut = fit_chords(p, [f[:, :col] if k == cam else f for k, f in enumerate(full)],
+                     [f[:, :col] if k == cam else f for k, f in enumerate(dark)], hinge, tip,
+                     other=(other[0], other[0] + 2.5 * other[1]))
+    assert _angle_deg(cut[0][0], c_vec) < 2.0 and cut[0][0] @ c_vec > 0
+    assert cut[0][1] >= whole[0][1] - 0.05
