@@ -3,6 +3,17 @@
 :class:`FrameReconstructor` holds what is fixed for a movie (level cameras, one
 :class:`~hullrec.segment.Segmenter` per camera, settings); calling it on the frames of one
 instant returns :class:`~hullrec.parts.FrameParts` in the gravity-aligned lab frame.
+
+A fly at the edge of the view: each camera's view of the body is ``full`` (inside the image,
+clear of its border), ``cut`` (the body's dark blob touches the border), ``out`` (no blob, and
+the fly, located by the other cameras, lies beyond the border) or ``lost`` (no blob where the
+fly should be seen) (:data:`VIEWS`, :func:`locate_fly`). A frame is measured when the body is
+fully inside at least two cameras and no camera lost it (status ``ok``, or ``partial`` when
+some camera's view is cut or out); beyond an image border nothing is known, so that camera
+does not carve there (:func:`hullrec.carve.carve`) and the measures taken from single 2D
+silhouettes (the body axis, the pin's direction) leave a view that is not full out. A wing is
+measured only when at least two cameras' images hold all of it
+(:meth:`FrameReconstructor.wing_views`).
 """
 
 from __future__ import annotations
@@ -17,7 +28,7 @@ from calibration import Calibration, to_z_up, triangulate
 
 from .carve import Hull, carve, pixels_per_mm, projection_matrices
 from .config import ReconstructionConfig
-from .parts import FrameParts, measure_parts, silhouette_axis, silhouette_pin
+from .parts import FrameParts, WingPart, measure_parts, silhouette_axis, silhouette_pin
 from .segment import (
     BackgroundError,
     Segmenter,
@@ -32,6 +43,7 @@ from .track import fit_hinge
 from .wingfit import fit_chord, fit_wing
 
 __all__ = [
+    "VIEWS",
     "FrameReconstructor",
     "FrameResult",
     "body_rotation_of",
@@ -44,16 +56,35 @@ __all__ = [
     "locate_fly",
     "orient_axis",
     "orient_frames",
+    "wing_constrained",
     "wing_side",
 ]
+
+
+#: A camera's view of the body in one frame set (:func:`locate_fly`).
+VIEWS = ("full", "cut", "out", "lost")
 
 
 @dataclass(frozen=True, eq=False)
 class FrameResult:
     """What one frame set gives: the parts, and what went wrong if they are missing.
 
-    ``status`` is ``"ok"``, ``"no-fly"`` (not found in some camera), ``"edge"`` (the body
-    touches an image border), or ``"no-body"`` (carving left no body).
+    ``status`` is ``"ok"`` (the body fully inside every camera's image), ``"partial"``
+    (measured with the body fully inside at least two cameras' images, cut by the border of
+    or outside the others'), ``"no-fly"`` (not found in some camera where it should be
+    seen), ``"edge"`` (the body fully inside fewer than two cameras' images), or
+    ``"no-body"`` (carving left no body).
+
+    Attributes
+    ----------
+    views : tuple of str
+        Each camera's view of the body (:data:`VIEWS`), calibration order; empty when not
+        located.
+    wing_views : (tuple of str, tuple of str)
+        For wing parts ``a`` and ``b``: each camera's view of the wing, ``full``, ``cut`` or
+        ``out`` (:meth:`FrameReconstructor.wing_views`); a wing that is not
+        :func:`wing_constrained` is not measured. Empty where it was not checked (no hinges
+        yet, or no wing).
     """
 
     parts: FrameParts
@@ -61,6 +92,8 @@ class FrameResult:
     centre: np.ndarray
     hull: Hull | None = None
     silhouettes: list[Silhouettes] | None = None
+    views: tuple[str, ...] = ()
+    wing_views: tuple[tuple[str, ...], tuple[str, ...]] = ((), ())
 
 
 def _dark_centroid(frame: np.ndarray, seg: Segmenter) -> tuple[np.ndarray, bool] | None:
@@ -93,18 +126,77 @@ def _dark_centroid(frame: np.ndarray, seg: Segmenter) -> tuple[np.ndarray, bool]
 
 
 def locate_fly(p: np.ndarray, frames: Sequence[np.ndarray], segs: Sequence[Segmenter]):
-    """Triangulated centre of the dark blobs (mm, lab frame), or None; plus a border flag."""
-    uv = np.full((len(frames), 1, 2), np.nan)
-    edge = False
+    """The fly's centre and each camera's view of its body.
+
+    In each camera the largest dark blob is the body (:func:`_dark_centroid`): ``full`` when
+    it lies clear of the image border, ``cut`` when it touches it. The centre is triangulated
+    from the full views only (a cut blob's centroid is not the body's), or, with fewer than
+    two, from every blob found. A camera without a blob is ``out`` when that centre projects
+    outside its image, ``lost`` otherwise (or when there is no centre).
+
+    Parameters
+    ----------
+    p : numpy.ndarray, shape (n_cams, 3, 4)
+        Camera matrices (lab frame, OpenCV pixels).
+    frames : sequence of numpy.ndarray, shape (H, W)
+    segs : sequence of Segmenter
+
+    Returns
+    -------
+    centre : numpy.ndarray, shape (3,), or None
+        Lab frame (mm); None when fewer than two cameras found the fly.
+    views : tuple of str
+        One of :data:`VIEWS` per camera.
+    """
+    n = len(frames)
+    uv = np.full((n, 1, 2), np.nan)
+    views: list[str | None] = [None] * n
     for c, (f, s) in enumerate(zip(frames, segs, strict=True)):
         r = _dark_centroid(f, s)
-        if r is None:
-            return None, False
-        uv[c, 0], e = r
-        edge |= e
-    tri = triangulate(p, uv, refine=False)
-    x = tri.points[0]
-    return (x if np.isfinite(x).all() else None), edge
+        if r is not None:
+            uv[c, 0], e = r
+            views[c] = "cut" if e else "full"
+    use = [c for c in range(n) if views[c] == "full"]
+    if len(use) < 2:
+        use = [c for c in range(n) if views[c] is not None]
+    x = None
+    if len(use) >= 2:
+        x = triangulate(p[use], uv[use], refine=False).points[0]
+        x = x if np.isfinite(x).all() else None
+    for c in range(n):
+        if views[c] is None:
+            views[c] = "lost"
+            if x is not None:
+                h = p[c] @ np.append(x, 1.0)
+                H, W = frames[c].shape
+                if h[2] > 0:
+                    u, v = h[:2] / h[2]
+                    inside = -0.5 <= u <= W - 0.5 and -0.5 <= v <= H - 0.5
+                    views[c] = "lost" if inside else "out"
+    return x, tuple(views)
+
+
+def wing_constrained(views: Sequence[str]) -> bool:
+    """Whether a wing seen so (:meth:`FrameReconstructor.wing_views`) can be measured: at
+    least two cameras' images hold all of it and at least three (every camera, with fewer)
+    its root. Two silhouettes alone leave a thin wing's hull puffed into a ghost that the
+    wing fit cannot turn right, and beside the body the two views' ghosts join the wing
+    (on the ``--drift-out`` movie of the README: 25-30° RMS of wing pitch where the wing
+    roots had left the third image, stroke errors up to 18° in the frames where the hinge
+    was within a few pixels of its border)."""
+    full = sum(v == "full" for v in views)
+    seen = sum(v in ("full", "cut") for v in views)
+    return full >= 2 and seen >= min(3, len(views))
+
+
+def _frame_status(views: Sequence[str]) -> str:
+    """The status of a located frame set from its cameras' views (see :class:`FrameResult`)."""
+    if "lost" in views:
+        return "no-fly"
+    full = sum(v == "full" for v in views)
+    if full < 2:
+        return "edge"
+    return "ok" if full == len(views) else "partial"
 
 
 @dataclass(frozen=True, eq=False)
@@ -162,7 +254,13 @@ class FrameReconstructor:
             H, W = f.shape
             r0, r1 = int(max(0, np.floor(v.min()) - 2)), int(min(H, np.ceil(v.max()) + 3))
             c0, c1 = int(max(0, np.floor(u.min()) - 2)), int(min(W, np.ceil(u.max()) + 3))
-            sil = segment(f, s, roi=(r0, max(r0, r1), c0, max(c0, c1)))
+            if r1 <= r0 or c1 <= c0:  # the cube is outside this image: nothing seen
+                r0, c0 = min(r0, H), min(c0, W)
+                z = np.zeros(f.shape, np.uint8)
+                out.append(Silhouettes(z, z, z, roi=(r0, r0, c0, c0), pin=np.empty((0, 2)),
+                                       unknown=s.unknown))
+                continue
+            sil = segment(f, s, roi=(r0, r1, c0, c1))
             out.append(remove_legs(sil, margin_px=max(1, s.open_px // 2)))
         return out
 
@@ -184,11 +282,13 @@ class FrameReconstructor:
         keep_hull, keep_points, keep_silhouettes : bool
             Keep the hull, the wing voxels, the silhouettes in the result.
         """
-        centre, edge = locate_fly(self.projections, frames, self.segmenters)
+        centre, views = locate_fly(self.projections, frames, self.segmenters)
+        status = _frame_status(views)
         if centre is None:
-            return FrameResult(FrameParts.missing(), "no-fly", np.full(3, np.nan))
-        if edge:
-            return FrameResult(FrameParts.missing(), "edge", centre)
+            return FrameResult(FrameParts.missing(), "no-fly", np.full(3, np.nan),
+                               views=views)
+        if status in ("no-fly", "edge"):
+            return FrameResult(FrameParts.missing(), status, centre, views=views)
         sil = self.silhouettes(frames, centre)
         cfg = self.config
         full, dark, body = ([s.carving("full") for s in sil], [s.carving("dark") for s in sil],
@@ -196,21 +296,66 @@ class FrameReconstructor:
         hull = carve(self.projections, full, centre=centre, half_size_mm=cfg.cube_half_mm,
                      voxel_mm=cfg.voxel_mm, levels=cfg.levels, dark=dark, body=body)
         full, dark = [s.full for s in sil], [s.dark for s in sil]
-        axis = silhouette_axis(self.projections, sil)
-        pin = silhouette_pin(self.projections, sil,
+        # the 2D measures trust only the views that hold the whole body
+        seen = [c for c, v in enumerate(views) if v == "full"]
+        axis = silhouette_axis(self.projections[seen], [sil[c] for c in seen])
+        pin = silhouette_pin(self.projections[seen], [sil[c] for c in seen],
                              margin_px=max(1, max(s.open_px for s in self.segmenters) // 2))
         parts = measure_parts(hull, axis=axis, pin_direction=pin, use_pin=self.use_pin,
                               symmetry=symmetry, near_voxels=cfg.near_voxels,
                               tip_fraction=cfg.tip_fraction, keep_points=keep_points,
                               hull_chord=self.hinges is None)
         if not np.isfinite(parts.centroid).all():
-            return FrameResult(parts, "no-body", centre, hull if keep_hull else None)
+            return FrameResult(parts, "no-body", centre, hull if keep_hull else None,
+                               views=views)
         parts = replace(parts, axis=orient_axis(parts, prev_axis))
+        held = ((), ())
         if self.hinges is not None:
             parts = self.orient(parts, keep_axis=prev_axis is not None)
+            held = self.wing_views(parts)
+            # a wing too few images hold is not constrained: not measured
+            parts = replace(parts, **{key: WingPart.missing(getattr(parts, key).count)
+                                      for key, v in zip(("a", "b"), held, strict=True)
+                                      if v and not wing_constrained(v)})
             parts = self.fit_wings(parts, full, dark)
-        return FrameResult(parts, "ok", centre, hull if keep_hull else None,
-                           sil if keep_silhouettes else None)
+        return FrameResult(parts, status, centre, hull if keep_hull else None,
+                           sil if keep_silhouettes else None, views=views, wing_views=held)
+
+    def wing_views(self, parts: FrameParts) -> tuple[tuple[str, ...], tuple[str, ...]]:
+        """Each camera's view of each wing (parts ``a``, ``b``): ``full``, ``cut`` or ``out``.
+
+        The wing is taken as its model would be drawn from the hull: from the movie's hinge
+        to ``tip_extension`` × the hull's tip, the widest half-chord of the planform
+        (``chord_ratio`` × span × the larger of the shares ahead of and behind the span) to
+        any side of that line. ``full``: all of that projects inside the image (pixel
+        centres 0 … W − 1, 0 … H − 1); ``cut``: its root does (the hinge, with the same
+        half-chord around it); ``out``: not even that. Empty for a wing without a tip or a
+        side.
+        """
+        rot = body_rotation_of(parts)
+        out = []
+        for key in ("a", "b"):
+            w = getattr(parts, key)
+            side = wing_side(parts, key, rot) if np.isfinite(rot).all() else None
+            if side is None or not np.isfinite(w.tip).all():
+                out.append(())
+                continue
+            hinge = parts.centroid + rot @ self.hinges[side]
+            tip = hinge + self.config.tip_extension * (w.tip - hinge)
+            chord_ratio, lead = self.wing_planform
+            reach = chord_ratio * max(lead, 1 - lead) * float(np.linalg.norm(tip - hinge))
+            line = hinge + np.linspace(0.0, 1.0, 9)[:, None] * (tip - hinge)
+            views = []
+            for p, s in zip(self.projections, self.segmenters, strict=True):
+                h = line @ p[:, :3].T + p[:, 3]
+                uv = h[:, :2] / np.where(h[:, 2:] > 0, h[:, 2:], np.nan)
+                margin = reach * pixels_per_mm(p, 0.5 * (hinge + tip))
+                H, W = s.shape
+                inside = np.all((uv >= margin) & (uv <= np.array([W - 1, H - 1]) - margin),
+                                axis=1)
+                views.append("full" if inside.all() else "cut" if inside[0] else "out")
+            out.append(tuple(views))
+        return out[0], out[1]
 
     def orient(self, parts: FrameParts, *, keep_axis: bool = False,
                margin_mm: float = 0.15) -> FrameParts:

@@ -174,6 +174,9 @@ def model_masks(projections: np.ndarray, rois, *, position: np.ndarray,
     out = []
     for p, (r0, r1, c0, c1) in zip(projections, rois, strict=True):
         m = np.zeros((r1 - r0, c1 - c0), np.uint8)
+        if m.size == 0:  # a window outside the image
+            out.append(m)
+            continue
         if len(body):
             uv = _project(p, body) - [c0, r0]
             # each voxel covers its projected size: splat, then grow by half a voxel
@@ -241,8 +244,11 @@ def _project(p: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 
 def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = np.pi / 4,
-                progress=None) -> np.ndarray:
+                views: np.ndarray | None = None, progress=None) -> np.ndarray:
     """Agreement of every frame's fitted model with its silhouettes.
+
+    A camera whose image cuts the body, or does not hold it, is not compared in that frame
+    (``views``): its silhouette is not the fly's.
 
     Parameters
     ----------
@@ -256,13 +262,16 @@ def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = 
         :func:`body_template`.
     beta : float
         Stroke-plane angle (radians).
+    views : numpy.ndarray of bool, shape (n_frames, n_cams), optional
+        Which cameras to compare in each frame (default all); e.g. those whose image holds
+        the whole body (:data:`hullrec.reconstruct.VIEWS` ``full``).
     progress : callable, optional
         Wraps the frame range (e.g. a tqdm bar).
 
     Returns
     -------
     numpy.ndarray, shape (n_frames, n_cams)
-        Dice scores (0..1); NaN where the body was not measured.
+        Dice scores (0..1); NaN where the body was not measured or the camera not compared.
     """
     cfg = recon.config
     kin = kinematics
@@ -285,4 +294,6 @@ def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = 
                             chord_ratio=recon.wing_planform[0],
                             leading_edge_fraction=recon.wing_planform[1])
         out[i] = frame_agreement(sil, masks)
+        if views is not None:
+            out[i, ~np.asarray(views[i], bool)] = np.nan
     return out

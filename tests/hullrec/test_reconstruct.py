@@ -1,4 +1,7 @@
-"""Per-movie fits of the reconstructor: the hinge search."""
+"""Per-movie fits of the reconstructor (the hinge search), and a fly at the edge of the view:
+each camera's view, the frame's status, the wings the images hold."""
+
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -30,3 +33,223 @@ def test_hinge_search_keeps_its_point_when_the_quadratic_is_no_peak():
     found = _refine_hinge(np.array([0.5, 0.2, 0.1]), score)
     assert found[0] == pytest.approx(0.3, abs=0.02)
     np.testing.assert_allclose(found[1:], [0.2, 0.1])
+
+
+# --- a fly at the edge of the view -----------------------------------------------------------
+
+BALL = np.array([0.3, -0.2, 0.1])
+
+
+def _aimed(rig, name, u_at_ball):
+    """The rig with camera ``name`` aimed so that the ball's centre projects to column
+    ``u_at_ball`` (its principal point moved along u: an exact change of its DLT)."""
+    from calibration import Calibration, project
+
+    cams = []
+    for c in rig.cameras:
+        if c.name == name:
+            shift = u_at_ball - project(c.dlt, BALL[None])[0, 0]
+            dlt = np.array(c.dlt, float)
+            dlt[0:3] += shift * dlt[8:11]
+            dlt[3] += shift
+            c = replace(c, dlt=dlt)
+        cams.append(c)
+    return Calibration(tuple(cams))
+
+
+def _ball_frames(rig, radius=0.5, hide=()):
+    """Backlit frames (background 200, ball 40) of a ball at BALL; cameras in ``hide`` see
+    the background only."""
+    from calibration import project
+
+    ax = np.arange(-radius, radius + 0.01, 0.01)
+    g = np.stack(np.meshgrid(ax, ax, ax, indexing="ij"), -1).reshape(-1, 3)
+    pts = BALL + g[np.sum(g**2, 1) <= radius**2]
+    frames = []
+    for cam in rig.cameras:
+        f = np.full((cam.height, cam.width), 200, np.uint8)
+        uv = np.rint(project(cam.dlt, pts)).astype(int)
+        ok = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+        if cam.name not in hide:
+            f[uv[ok, 1], uv[ok, 0]] = 40
+        frames.append(f)
+    return frames
+
+
+def _ball_recon(rig):
+    from hullrec.carve import projection_matrices
+    from hullrec.config import ReconstructionConfig
+    from hullrec.reconstruct import FrameReconstructor
+    from hullrec.segment import levels_segmenter
+
+    segs = tuple(levels_segmenter(np.full((c.height, c.width), 200, np.float32), 0.3, 0.8,
+                                  noise=0.01, floor=0.05, open_px=5) for c in rig.cameras)
+    return FrameReconstructor(projections=projection_matrices(rig.dlt), R_up=np.eye(3),
+                              segmenters=segs, config=ReconstructionConfig(cube_half_mm=1.0),
+                              names=rig.names)
+
+
+@pytest.mark.parametrize("u_at_ball, hide, status, views", [
+    (None, (), "ok", ("full", "full", "full")),
+    (511.5, (), "partial", ("cut", "full", "full")),     # xy's right border through the ball
+    (560.0, (), "partial", ("out", "full", "full")),     # the ball beyond xy's image
+    (None, ("xy",), "no-fly", ("lost", "full", "full")),  # in xy's image, but not seen
+])
+def test_each_camera_view_and_the_frame_status(rig, u_at_ball, hide, status, views):
+    """The body is measured when two cameras hold all of it and no camera lost it; the
+    centre is triangulated from the full views only, and the ball carved from all three
+    (beyond xy's border by the other two)."""
+    from hullrec.reconstruct import locate_fly
+
+    if u_at_ball is not None:
+        rig = _aimed(rig, "xy", u_at_ball)
+    frames = _ball_frames(rig, hide=hide)
+    rec = _ball_recon(rig)
+    centre, seen = locate_fly(rec.projections, frames, rec.segmenters)
+    assert seen == views
+    np.testing.assert_allclose(centre, BALL, atol=0.01)
+    r = rec(frames, keep_hull=True)
+    assert (r.status, r.views) == (status, views)
+    if status == "no-fly":
+        assert not np.isfinite(r.parts.centroid).any()
+        return
+    # a cut ball keeps the half beyond the border (carved by two views: a little fatter)
+    np.testing.assert_allclose(r.parts.centroid, BALL, atol=0.03 if status == "partial"
+                               else 0.005)
+    volume = r.hull.body.sum() * rec.config.voxel_mm ** 3
+    assert 4 / 3 * np.pi * 0.5**3 <= volume <= (1.2 if status == "ok" else 1.5) * 16 / 3 * 0.5**3
+
+
+def test_a_body_cut_by_two_borders_is_not_measured(rig):
+    rig = _aimed(_aimed(rig, "xy", 511.5), "xz", 511.5)
+    r = _ball_recon(rig)(_ball_frames(rig))
+    assert (r.status, r.views) == ("edge", ("cut", "cut", "full"))
+    assert not np.isfinite(r.parts.centroid).any()
+
+
+def _one_wing(rig_recon, tip_dir):
+    """Parts of a fly in the lab's axes (x_b = x, z_b = z) with its left wing (part ``a``)
+    reaching 2 mm from the hinge along ``tip_dir``, and the movie's hinges."""
+    from hullrec.parts import NAN3, FrameParts, WingPart
+
+    hinge = np.array([0.5, 0.3, 0.4])
+    tip = BALL + hinge + 2.0 * np.asarray(tip_dir, float)
+    a = WingPart(500, tip, np.asarray(tip_dir, float), BALL + hinge, NAN3)
+    parts = FrameParts(BALL, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
+                       np.array([0, 0, 1.0]), True, 5000, 100, a, WingPart.missing())
+    return replace(rig_recon, hinges={"left": hinge, "right": hinge * [1, -1, 1]}), parts
+
+
+@pytest.mark.parametrize("border_mm, views, constrained", [
+    (None, ("full", "full", "full"), True),
+    (1.2, ("cut", "full", "full"), True),    # xy's border across the wing, its root inside
+    (0.2, ("out", "full", "full"), False),   # the border 0.2 mm from the hinge
+])
+def test_a_wing_is_measured_only_where_the_images_hold_it(rig, border_mm, views,
+                                                          constrained):
+    from calibration import project
+    from hullrec.reconstruct import wing_constrained
+
+    if border_mm is not None:
+        # xy's right border crosses the wing border_mm from its hinge (along +x)
+        hinge = BALL + np.array([0.5, 0.3, 0.4])
+        u = project(rig.cameras[0].dlt, (hinge + np.array([border_mm, 0, 0]))[None])[0, 0]
+        u_ball = project(rig.cameras[0].dlt, BALL[None])[0, 0]
+        rig = _aimed(rig, "xy", 511.5 - (u - u_ball))
+    rec, parts = _one_wing(_ball_recon(rig), [1.0, 0, 0])
+    a, b = rec.wing_views(parts)
+    assert (a, b) == (views, ())
+    assert wing_constrained(a) is constrained
+    assert wing_constrained(("full", "full", "cut")) and \
+        not wing_constrained(("full", "cut", "cut")) and \
+        not wing_constrained(("full", "full", "out"))
+
+
+@pytest.fixture(scope="module")
+def drifting(tmp_path_factory):
+    """A tiny generated movie whose fly drifts out of camera xy (``--drift-out xy``), with a
+    reconstructor set up from its first frames and the true hinges (no per-movie fit)."""
+    import json
+
+    import pandas as pd
+
+    from calibration import read_calibration, to_z_up
+    from hullrec.carve import projection_matrices
+    from hullrec.config import ReconstructionConfig
+    from hullrec.reconstruct import FrameReconstructor
+    from hullrec.segment import estimate_background, fit_segmenter, pool_wing_levels
+    from pipeline.movies import iter_frames
+    from pipeline.sim.generate import GenerateOptions, generate_movie
+
+    out = generate_movie(tmp_path_factory.mktemp("drift") / "m", GenerateOptions(
+        scenario="hover", frames=12, seed=3, image_size=(256, 256), movie_format="png",
+        pre_ms=0.5, drift_out="xy", drift_mm_per_s=4000.0), progress=False)
+    calib = read_calibration(out / "calibration.toml")
+    frames = [list(iter_frames(out / n)) for n in calib.names]
+    segs = []
+    for c in range(3):
+        stack = np.stack(frames[c])
+        segs.append(fit_segmenter(stack, estimate_background(stack), open_px=7))
+    cfg = ReconstructionConfig()
+    info = json.loads((out / "truth.json").read_text())
+    rec = FrameReconstructor(projections=projection_matrices(to_z_up(calib)[0].dlt),
+                             R_up=np.eye(3), segmenters=tuple(pool_wing_levels(segs)),
+                             config=cfg, names=calib.names,
+                             hinges={k: np.array(v) for k, v in
+                                     info["fly_model"]["hinges_body_mm"].items()})
+    return rec, frames, pd.read_csv(out / "truth.csv")
+
+
+def test_a_frame_cut_by_one_border_is_measured_and_its_lost_wings_are_not(drifting):
+    """On the drifting movie: in view of all three cameras (ok); cut by xy's border (partial,
+    the body still measured where xz and yz hold it); beyond xy's image (partial, the body
+    from two views, and neither wing, whose roots xy no longer holds)."""
+    from hullrec.angles import body_rotation
+
+    rec, frames, truth = drifting
+    for i, status, xy in ((0, "ok", "full"), (6, "partial", "cut"), (11, "partial", "out")):
+        r = rec([f[i] for f in frames])
+        assert (r.status, r.views) == (status, (xy, "full", "full")), i
+        row = truth.iloc[i]
+        # (beyond xy's border the body is carved by two views: a little fatter, off-centre)
+        error = np.linalg.norm(r.parts.centroid - row[["x_mm", "y_mm", "z_mm"]])
+        assert error < (0.01 if status == "ok" else 0.05)
+        x_b = body_rotation(*np.radians(row[["body_yaw_deg", "body_pitch_deg",
+                                             "body_roll_deg"]].to_numpy(float)))[:, 0]
+        assert np.degrees(np.arccos(min(1.0, abs(r.parts.axis @ x_b)))) < 2.0
+        held = [v[0] for v in r.wing_views]
+        if xy == "out":
+            assert held == ["out", "out"]
+            assert not np.isfinite(r.parts.a.tip).any() and not np.isfinite(r.parts.b.tip).any()
+        if i == 0:
+            assert all(len(v) == 3 for v in r.wing_views)
+            assert np.isfinite(r.parts.a.tip).all() and np.isfinite(r.parts.b.tip).all()
+
+
+def test_the_self_check_leaves_out_the_views_that_cut_the_body(drifting):
+    """The true pose, projected back, agrees with the silhouettes of the cameras that hold
+    the body; a camera whose view is cut or out is not compared (NaN), not scored low."""
+    from hullrec.angles import body_rotation
+    from hullrec.selfcheck import body_template, check_movie
+    from hullrec.track import Kinematics
+
+    rec, frames, truth = drifting
+    n = len(truth)
+    pos = truth[["x_mm", "y_mm", "z_mm"]].to_numpy()
+    body = np.radians(truth[["body_yaw_deg", "body_pitch_deg", "body_roll_deg"]].to_numpy())
+    wings = {s: tuple(np.radians(truth[f"{s}_{q}_deg"].to_numpy())
+                      for q in ("stroke", "deviation", "pitch")) for s in ("left", "right")}
+    kin = Kinematics(position=pos, yaw=body[:, 0], pitch=body[:, 1], roll=body[:, 2],
+                     wings=wings, quality={}, counts={}, hinges=rec.hinges,
+                     span_mm={"left": 2.5 / 1.08, "right": 2.5 / 1.08}, filled={})
+    ok = [0, 1, 2]
+    hulls = [rec([f[i] for f in frames], keep_hull=True).hull for i in ok]
+    template = body_template([h.points[h.body] for h in hulls], pos[ok],
+                             body_rotation(*body[ok].T), rec.config.voxel_mm)
+    views = np.array([rec([f[i] for f in frames]).views for i in range(n)])
+    compare = views == "full"
+    scores = check_movie(rec, lambda i: [f[i] for f in frames], kin, template, views=compare)
+    assert np.isnan(scores[~compare]).all() and (~compare[:, 0]).sum() >= 6
+    assert np.nanmin(scores[compare]) > 0.8
+    everything = check_movie(rec, lambda i: [f[i] for f in frames], kin, template)
+    np.testing.assert_array_equal(everything[compare], scores[compare])
