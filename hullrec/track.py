@@ -26,6 +26,9 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
    to ``max_gap_frames`` are interpolated and flagged ``filled``; zero-phase smoothing
    (Butterworth ``sosfiltfilt`` for the body, Savitzky–Golay for the wings) on each run of
    measured frames.
+6. **Views** (when the frames say how the cameras saw the fly): a part measured while some
+   camera's image cut it or did not hold it is ``partial``; a part not measured because too
+   few cameras' images held it is ``unseen`` rather than ``missing``.
 """
 
 from __future__ import annotations
@@ -64,7 +67,9 @@ class Kinematics:
     wings : dict
         ``{"left": (phi, theta, eta), "right": (...)}``, arrays of shape (n,).
     quality : dict of str to numpy.ndarray of str
-        ``body``, ``left``, ``right``: ``"measured"``, ``"filled"`` or ``"missing"``.
+        ``body``, ``left``, ``right``: ``"measured"``, ``"partial"`` (measured with a camera's
+        view cut or out), ``"filled"``, ``"missing"`` or ``"unseen"`` (not measured: outside
+        all but one camera's image); the pipeline adds ``"suspect"``.
     counts : dict of str to numpy.ndarray of int
         Voxels of ``body``, ``left``, ``right`` per frame.
     hinges : dict of str to numpy.ndarray, shape (3,)
@@ -76,6 +81,9 @@ class Kinematics:
     agreement : numpy.ndarray, shape (n, n_cams), optional
         Self-check: each camera's agreement (Dice, 0..1) between its silhouette and the fitted
         model projected back (:mod:`hullrec.selfcheck`); None until it has been run.
+    views : numpy.ndarray of str, shape (n, n_cams), optional
+        Each camera's view of the body per frame (:data:`hullrec.reconstruct.VIEWS`), as the
+        pipeline found it; None when not recorded.
     """
 
     position: np.ndarray
@@ -89,6 +97,7 @@ class Kinematics:
     span_mm: dict
     filled: dict
     agreement: np.ndarray | None = None
+    views: np.ndarray | None = None
 
 
 def _stack(parts: Sequence[FrameParts], get) -> np.ndarray:
@@ -326,7 +335,8 @@ def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False):
 
 
 def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig | None = None,
-          beta: float = np.pi / 4, hinges: dict | None = None) -> Kinematics:
+          beta: float = np.pi / 4, hinges: dict | None = None,
+          partial: np.ndarray | None = None, unseen: np.ndarray | None = None) -> Kinematics:
     """12-DOF kinematics from the parts of every frame (see the module notes).
 
     Parameters
@@ -340,9 +350,21 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     hinges : dict, optional
         ``{"left": (3,), "right": (3,)}`` hinges in body coordinates (mm) when already known
         (:func:`hullrec.reconstruct.fit_hinges`); otherwise fitted here from the span lines.
+    partial : numpy.ndarray of bool, shape (n, 3), optional
+        Per frame, for the body and wing parts ``a`` and ``b``: measured although some
+        camera's image cut it or did not hold it; such a measured part is ``"partial"``.
+    unseen : numpy.ndarray of bool, shape (n, 3), optional
+        The same parts not measurable in that frame because too few cameras' images held
+        them; such a part, unless filled, is ``"unseen"`` instead of ``"missing"``.
     """
     cfg = config or ReconstructionConfig()
     n = len(parts)
+    flags = {}
+    for name, given in (("partial", partial), ("unseen", unseen)):
+        f = np.zeros((n, 3), bool) if given is None else np.asarray(given, bool)
+        if f.shape != (n, 3):
+            raise ValueError(f"{name}: shape {f.shape}, expected ({n}, 3)")
+        flags[name] = f
     centroid = _stack(parts, lambda p: p.centroid)
     axis = _stack(parts, lambda p: p.axis)
     dorsal = _stack(parts, lambda p: p.dorsal)
@@ -354,6 +376,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         for f in ("score", "alt_score"):
             sides[key][f] = np.array([getattr(getattr(p, key), f) for p in parts], float)
         sides[key]["count"] = np.array([getattr(p, key).count for p in parts])
+        for name, f in flags.items():
+            sides[key][name] = f[:, 1 if key == "a" else 2]
     body_count = np.array([p.body_count for p in parts])
 
     # 1. head and tail: wing roots are anterior of the centroid
@@ -386,7 +410,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         wing[side] = {f: np.where(pick[:, None] if sides["a"][f].ndim == 2 else pick,
                                   sides["a"][f], sides["b"][f])
                       for f in ("tip", "axis", "root", "chord", "alt_chord", "count",
-                                "score", "alt_score")}
+                                "score", "alt_score", "partial", "unseen")}
     # 3. hinges in body coordinates
     rt = np.transpose(rot, (0, 2, 1))
     found, span_mm, wing_angle = {}, {}, {}
@@ -456,8 +480,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         np.where(fin[:, None, None], rs, np.eye(3))))
     yaw_s[fin] = np.unwrap(yaw_s[fin])
     body_missing = ~np.isfinite(pitch_s)
-    quality["body"] = np.where(body_missing, "missing",
-                               np.where(body_filled | ~body_ok, "filled", "measured"))
+    quality["body"] = _quality(body_missing, body_filled | ~body_ok, flags["partial"][:, 0],
+                               flags["unseen"][:, 0])
     filled_count["body"] = int(np.sum(~body_ok & ~body_missing))
     wings_out = {}
     for side in ("left", "right"):
@@ -473,14 +497,20 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         missing = ~np.isfinite(res[0])
         # not measured, or an outlier: interpolated either way
         interpolated = (~wing[side]["ok"] | fl) & ~missing
-        quality[side] = np.where(missing, "missing",
-                                 np.where(interpolated, "filled", "measured"))
+        quality[side] = _quality(missing, interpolated, wing[side]["partial"],
+                                 wing[side]["unseen"])
         filled_count[side] = int(np.sum(interpolated))
     counts = {"body": body_count, "left": wing["left"]["count"],
               "right": wing["right"]["count"]}
     return Kinematics(position=pos, yaw=yaw_s, pitch=pitch_s, roll=roll_s, wings=wings_out,
                       quality=quality, counts=counts, hinges=found, span_mm=span_mm,
                       filled=filled_count)
+
+
+def _quality(missing, filled, partial, unseen) -> np.ndarray:
+    """``measured``, ``partial``, ``filled``, ``missing`` or ``unseen`` per frame."""
+    return np.where(missing, np.where(unseen, "unseen", "missing"),
+                    np.where(filled, "filled", np.where(partial, "partial", "measured")))
 
 
 def leading_edge_prior(eta: np.ndarray, phi: np.ndarray, weight: float) -> np.ndarray:

@@ -267,13 +267,14 @@ def _header(row: pd.Series, movie: str) -> list[tuple[str, tuple]]:
             continue
         q = str(row[col])
         colour = COLOURS["text"] if q == "measured" else \
-            COLOURS["warn"] if q == "filled" else COLOURS["bad"]
+            COLOURS["warn"] if q in ("filled", "partial") else COLOURS["bad"]
         parts.append((("\n" if first else "") + f"{part} {q}", colour))
         first = False
     if "status" in row:
         s = str(row["status"])
         parts.append((("\n" if first else "") + f"status {s}",
-                      COLOURS["text"] if s == "ok" else COLOURS["bad"]))
+                      COLOURS["text"] if s == "ok" else
+                      COLOURS["warn"] if s == "partial" else COLOURS["bad"]))
         first = False
     if "fit_score" in row and np.isfinite(row["fit_score"]):
         parts.append((("\n" if first else "") + f"fit {float(row['fit_score']):.3f}",
@@ -312,7 +313,8 @@ def rank_frames(table: pd.DataFrame) -> tuple[np.ndarray, str]:
 
     By ``fit_score`` (lowest first; rows without a score left out) when the table has one;
     otherwise by the frame's flags: a status other than ``ok`` first, then the most parts
-    ``missing`` (3 points each), ``suspect`` (2) and ``filled`` (1); ties in frame order.
+    ``missing`` or ``unseen`` (3 points each), ``suspect`` (2) and ``filled`` or
+    ``partial`` (1); ties in frame order.
     Rows whose body was not measured are left out (no model to show).
 
     Returns
@@ -326,7 +328,7 @@ def rank_frames(table: pd.DataFrame) -> tuple[np.ndarray, str]:
         fit = table["fit_score"].to_numpy(float)
         ok = np.flatnonzero(measured & np.isfinite(fit))
         return ok[np.argsort(fit[ok], kind="stable")], "fit_score"
-    points = {"missing": 3, "suspect": 2, "filled": 1}
+    points = {"missing": 3, "unseen": 3, "suspect": 2, "filled": 1, "partial": 1}
     bad = np.zeros(len(table))
     for part in ("body", "left", "right"):
         col = f"{part}_quality"

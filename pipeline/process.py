@@ -1,7 +1,8 @@
 """``hullrec process`` on one movie: stream frames → 12-DOF kinematics → analysis → report.
 
 Writes ``OUT/MOVIE/kinematics.csv`` (docs/conventions.md columns, ``frame`` being the camera's
-own frame number, then extra columns: per-part quality, voxel counts and the frame status), the
+own frame number, then extra columns: per-part quality, voxel counts, the frame status, the
+self-check and each camera's view of the body), the
 analysis (``wingbeats.csv``, ``summary.json``, with the perturbation onset from ``movie.toml``,
 else the cameras' trigger, else the first frame), ``report.png``, and last
 ``OUT/MOVIE/reconstruction.json`` (settings, segmentation levels, hinges, spans, filled and
@@ -32,7 +33,7 @@ from tqdm import tqdm
 from calibration.io import atomic_write_text
 from hullrec.angles import body_rotation
 from hullrec.config import ReconstructionConfig
-from hullrec.reconstruct import FrameReconstructor, fit_reconstructor
+from hullrec.reconstruct import VIEWS, FrameReconstructor, fit_reconstructor, wing_constrained
 from hullrec.segment import BackgroundError
 from hullrec.selfcheck import SUSPECT_SCORE, body_template, check_movie
 from hullrec.track import Kinematics, track
@@ -41,8 +42,9 @@ from .errors import InputError
 from .moviedir import Movie, open_movie
 from .tables import WINGBEATS_COLUMNS, kinematics_table
 
-__all__ = ["ProcessResult", "draw_report", "frames_record", "input_key", "outputs_complete",
-           "process_movie", "reconstruct_movie", "recover_outputs"]
+__all__ = ["MEASURED", "ProcessResult", "draw_report", "frames_record", "input_key",
+           "outputs_complete", "process_movie", "reconstruct_movie", "recover_outputs",
+           "view_flags"]
 
 #: The file written last into a movie's outputs: without it the folder is not complete.
 MARKER = "reconstruction.json"
@@ -76,6 +78,9 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     reconstructor : hullrec.reconstruct.FrameReconstructor
     seconds : dict
         ``fit`` and ``frames`` wall time.
+
+    The kinematics' ``views`` holds each camera's view of the body per frame
+    (:data:`hullrec.reconstruct.VIEWS`; ``lost`` where the frame was not located).
     """
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
@@ -88,7 +93,8 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     except BackgroundError as exc:
         raise InputError(f"{movie.path}: {exc}") from None
     t1 = time.perf_counter()
-    parts, status = [], []
+    parts, status, views, wing_views = [], [], [], []
+    n_cams = len(movie.calibration.cameras)
     frames = range(movie.n_frames)
     # (None: a bar only on a terminal, not in logs)
     bar = tqdm(frames, desc=movie.name, unit="frame", disable=None if progress else True,
@@ -97,24 +103,67 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     for i in bar:
         r = rec(movie.read(i), prev_axis=prev,
                 keep_hull=hull_dir is not None or i in template_frames)
-        prev = r.parts.axis if r.status == "ok" else None
+        prev = r.parts.axis if r.status in MEASURED else None
         parts.append(r.parts)
         status.append(r.status)
+        views.append(r.views or ("lost",) * n_cams)
+        wing_views.append(r.wing_views)
         if r.hull is not None and i in template_frames and r.status == "ok":
             template_points[i] = r.hull.points[r.hull.body]
         if hull_dir is not None and r.hull is not None:
             _save_hull(hull_dir / f"{i:06d}.npz", r)
     bar.close()
     t2 = time.perf_counter()
-    status = np.array(status)
-    if not np.any(status == "ok"):
+    status, views = np.array(status), np.array(views, dtype=str).reshape(-1, n_cams)
+    if not np.any(np.isin(status, MEASURED)):
         raise InputError(f"{movie.path}: no fly found in any frame "
                          f"({', '.join(sorted(set(status)))})")
-    kin = track(parts, movie.fps, cfg, hinges=rec.hinges)
-    kin = self_check(kin, rec, movie, parts, template_points, progress=progress)
-    kin = _flag_orientation(kin)
+    partial, unseen = view_flags(status, wing_views)
+    kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
+    kin = self_check(kin, rec, movie, parts, template_points, progress=progress,
+                     compare=~np.isin(views, ("cut", "out")))
+    kin = replace(_flag_orientation(kin), views=views)
     t3 = time.perf_counter()
     return kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1, "self_check": t3 - t2}
+
+
+#: Frame statuses whose parts were measured.
+MEASURED = ("ok", "partial")
+
+
+def view_flags(status: np.ndarray, wing_views) -> tuple[np.ndarray, np.ndarray]:
+    """The ``partial`` and ``unseen`` flags of :func:`hullrec.track.track` from the frames.
+
+    Parameters
+    ----------
+    status : numpy.ndarray of str, shape (n,)
+        :class:`hullrec.reconstruct.FrameResult` statuses.
+    wing_views : sequence of (tuple of str, tuple of str), length n
+        Each camera's view of wing parts ``a``, ``b`` (``FrameResult.wing_views``; empty:
+        not checked).
+
+    Returns
+    -------
+    partial, unseen : numpy.ndarray of bool, shape (n, 3)
+        For the body and parts ``a``, ``b``. Partial: the frame is ``partial``, or the wing
+        is measured though some camera's image does not hold all of it. Unseen: the frame is
+        ``edge`` (every part), or the wing is not :func:`hullrec.reconstruct.wing_constrained`.
+    """
+    status = np.asarray(status)
+    n = len(status)
+    partial = np.zeros((n, 3), bool)
+    unseen = np.zeros((n, 3), bool)
+    partial[:, :] = (status == "partial")[:, None]
+    unseen[:, :] = (status == "edge")[:, None]
+    for i, pair in enumerate(wing_views):
+        for k, v in enumerate(pair):
+            if not v:
+                continue
+            if wing_constrained(v):
+                partial[i, 1 + k] |= any(x != "full" for x in v)
+            else:
+                unseen[i, 1 + k] = True
+    return partial, unseen
 
 
 def orientation_check(hinges: dict) -> dict:
@@ -141,14 +190,16 @@ def _flag_orientation(kin: Kinematics) -> Kinematics:
     if check["trusted"]:
         return kin
     log.warning("orientation doubtful: %s", check["reason"])
-    return replace(kin, quality={k: np.where(q == "measured", "suspect", q)
+    return replace(kin, quality={k: np.where(np.isin(q, ("measured", "partial")), "suspect", q)
                                  for k, q in kin.quality.items()})
 
 
 def self_check(kin: Kinematics, rec: FrameReconstructor, movie: Movie, parts,
-               template_points: dict, *, progress: bool = False) -> Kinematics:
+               template_points: dict, *, progress: bool = False,
+               compare: np.ndarray | None = None) -> Kinematics:
     """The fitted model projected back onto every frame's silhouettes
-    (:mod:`hullrec.selfcheck`); frames that agree too little become ``suspect``."""
+    (:mod:`hullrec.selfcheck`); frames that agree too little become ``suspect``.
+    ``compare`` (n_frames, n_cams): the cameras compared in each frame (default all)."""
     idx = sorted(template_points)
     rot = body_rotation(kin.yaw[idx], kin.pitch[idx], kin.roll[idx]) if idx else np.empty(
         (0, 3, 3))
@@ -160,13 +211,14 @@ def self_check(kin: Kinematics, rec: FrameReconstructor, movie: Movie, parts,
         return tqdm(frames, desc=f"{movie.name} check", unit="frame",
                     disable=None if progress else True, leave=False)
 
-    scores = check_movie(rec, movie.read, kin, template, progress=bar)
+    scores = check_movie(rec, movie.read, kin, template, views=compare, progress=bar)
     with np.errstate(invalid="ignore"):
         worst = np.nanmin(np.where(np.isfinite(scores), scores, np.inf), axis=1)
     # (a frame with a part missing disagrees where that part is; it is flagged already)
-    complete = np.all([q != "missing" for q in kin.quality.values()], axis=0)
+    complete = np.all([~np.isin(q, ("missing", "unseen")) for q in kin.quality.values()],
+                      axis=0)
     suspect = np.isfinite(worst) & (worst < SUSPECT_SCORE) & complete
-    quality = {k: np.where(suspect & (q == "measured"), "suspect", q)
+    quality = {k: np.where(suspect & np.isin(q, ("measured", "partial")), "suspect", q)
                for k, q in kin.quality.items()}
     return replace(kin, agreement=scores, quality=quality)
 
@@ -316,6 +368,8 @@ def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
         "right_voxels": kin.counts["right"],
         "status": status,
         **fit,
+        **({} if kin.views is None else {f"view_{name}": kin.views[:, c] for c, name
+                                         in enumerate(movie.calibration.names)}),
     }
     return kinematics_table(frame, movie.fps, movie.onset_frame, kin.position, body,
                             np.column_stack(kin.wings["left"]),
@@ -394,8 +448,10 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
             kin, status, rec, secs = reconstruct_movie(movie, cfg, progress=progress,
                                                        hull_dir=hull_dir)
             table = _table(kin, movie, status)
+            views = kin.views
             n = movie.n_frames
-            missing = {k: int(np.sum(kin.quality[k] == "missing")) for k in kin.quality}
+            missing = {k: int(np.sum(np.isin(q, ("missing", "unseen"))))
+                       for k, q in kin.quality.items()}
             info = {
                 "movie": str(movie.path),
                 "input_key": input_key(movie, cfg),
@@ -407,8 +463,14 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                 **frames_record(movie),
                 "camera_files": {nm: r.describe() for nm, r in movie.readers.items()},
                 "status_counts": {s: int(np.sum(status == s)) for s in sorted(set(status))},
+                "view_counts": {nm: {v: int(np.sum(views[:, c] == v)) for v in VIEWS
+                                     if np.any(views[:, c] == v)}
+                                for c, nm in enumerate(rec.names)},
                 "filled_frames": kin.filled,
                 "missing_frames": missing,
+                "unseen_frames": {k: int(np.sum(q == "unseen")) for k, q in kin.quality.items()},
+                "partial_frames": {k: int(np.sum(q == "partial"))
+                                   for k, q in kin.quality.items()},
                 "self_check": self_check_summary(table, rec.names),
                 "pin": rec.pin_check,
                 "orientation": orientation_check(kin.hinges),

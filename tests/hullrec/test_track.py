@@ -1,5 +1,7 @@
 """Tracking helpers: hinge from span lines, Hampel, gap filling, continuity choice, track()."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -166,3 +168,33 @@ def test_track_gaps_and_missing_frames(rng):
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="voxel_mm"):
         ReconstructionConfig(voxel_mm=-1)
+
+
+def test_track_flags_parts_measured_or_lost_at_the_edge_of_the_view(rng):
+    """Frames measured while a camera's view was cut are ``partial``; a wing not measured
+    because too few images held it is ``unseen``, and an ``edge`` frame's parts are all
+    ``unseen``; the values stay those of the measured fly."""
+    parts, (_, pitch, _, phi, _), hinge = _parts(160, rng)
+    n = len(parts)
+    partial = np.zeros((n, 3), bool)
+    unseen = np.zeros((n, 3), bool)
+    partial[40:70] = True                      # a camera's view cut: every part measured
+    for i in range(90, 120):                   # the left wing (part a) lost
+        parts[i] = replace(parts[i], a=WingPart.missing(parts[i].a.count))
+        unseen[i, 1] = True
+    for i in range(140, 150):                  # the body in fewer than two full views
+        parts[i] = FrameParts.missing()
+        unseen[i] = True
+    k = track(parts, 8000.0, ReconstructionConfig(max_gap_frames=8), hinges=hinge,
+              partial=partial, unseen=unseen)
+    q = k.quality
+    assert (q["body"][40:70] == "partial").all() and (q["right"][40:70] == "partial").all()
+    assert (q["body"][:40] == "measured").all() and (q["body"][70:140] == "measured").all()
+    assert (q["left"][90:120] == "unseen").all() and np.isnan(k.wings["left"][0][90:120]).all()
+    assert (q["right"][90:120] == "measured").all()
+    assert all((q[p][140:150] == "unseen").all() for p in ("body", "left", "right"))
+    assert np.isnan(k.pitch[140:150]).all()
+    np.testing.assert_allclose(k.pitch[45:65], pitch[45:65], atol=2e-3)
+    assert np.max(np.abs(k.wings["right"][0][95:115] - phi[95:115])) < np.radians(0.5)
+    with pytest.raises(ValueError, match="partial"):
+        track(parts, 8000.0, hinges=hinge, partial=np.zeros((n, 2), bool))

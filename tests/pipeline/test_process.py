@@ -325,3 +325,57 @@ def test_an_upside_down_reading_is_flagged():
     flagged = _flag_orientation(kin)
     assert list(flagged.quality["body"]) == ["suspect", "filled", "missing"]
     assert list(_flag_orientation(replace(kin, hinges=good)).quality["left"]) == list(q)
+
+
+def test_view_flags_from_the_frames():
+    """The tracking's flags: every part of a ``partial`` frame is partial, of an ``edge``
+    frame unseen; a wing not constrained by the images is unseen, one some image cuts is
+    partial."""
+    from pipeline.process import view_flags
+
+    full, cut, out = ("full",) * 3, ("cut", "full", "full"), ("out", "full", "full")
+    status = np.array(["ok", "ok", "partial", "partial", "edge", "no-fly"])
+    wings = [(full, full), (cut, ()), (full, out), (out, out), ((), ()), ((), ())]
+    partial, unseen = view_flags(status, wings)
+    np.testing.assert_array_equal(partial, [[0, 0, 0], [0, 1, 0], [1, 1, 1], [1, 1, 1],
+                                            [0, 0, 0], [0, 0, 0]])
+    np.testing.assert_array_equal(unseen, [[0, 0, 0], [0, 0, 0], [0, 0, 1], [0, 1, 1],
+                                           [1, 1, 1], [0, 0, 0]])
+
+
+@pytest.mark.slow
+def test_a_fly_drifting_out_of_one_camera(tmp_path):
+    """``hullrec generate --drift-out xy`` (the README's movie): the fly leaves xy's image
+    half-way; every frame is measured from the views that hold the body, flagged, within the
+    floors against the truth; wings only where the images constrain them."""
+    movie = tmp_path / "drift"
+    generate_movie(movie, GenerateOptions(scenario="pitch-up", frames=160, seed=5,
+                                          image_size=(320, 320), drift_out="xy"),
+                   progress=False)
+    res = process_movie(movie, tmp_path / "out")
+    table = pd.read_csv(res.out_dir / "kinematics.csv")
+    truth = pd.read_csv(movie / "truth.csv")
+    _check_conventions(table, res.out_dir, movie)
+    assert set(table.status) == {"ok", "partial"}
+    assert (table.view_xz == "full").all() and (table.view_yz == "full").all()
+    assert set(table.view_xy) == {"full", "cut", "out"}
+    partial = (table.status == "partial").to_numpy()
+    np.testing.assert_array_equal(partial, table.view_xy != "full")
+    assert partial.mean() > 0.5
+    assert table.fit_xy[partial].isna().all() and table.fit_xz.notna().mean() > 0.95
+    measured = ~table.body_quality.isin(["missing", "unseen"])
+    assert measured.mean() > 0.95
+    assert (table.body_quality[partial] != "measured").all()
+    acc = accuracy(table[partial], truth)
+    for key in ("position_um", "body_pitch_deg", "body_yaw_deg", "body_roll_deg",
+                "stroke_deg", "deviation_deg", "wing_pitch_deg"):
+        assert acc[key] <= ACCURACY_FLOORS[key], (key, acc[key])
+    out = (table.view_xy == "out").to_numpy()
+    for side in ("left", "right"):
+        assert (table[f"{side}_quality"][out] == "unseen").all()
+        assert table[f"{side}_stroke_deg"][out].isna().all()
+        assert table[f"{side}_stroke_deg"][partial].notna().sum() >= 10
+    info = json.loads((res.out_dir / "reconstruction.json").read_text())
+    assert info["view_counts"]["xy"] == table.view_xy.value_counts().to_dict()
+    assert info["status_counts"]["partial"] == partial.sum()
+    assert info["unseen_frames"]["left"] == (table.left_quality == "unseen").sum()
