@@ -447,7 +447,9 @@ def process(paths, out, calibration, config_path, overwrite, workers, scheduler,
 
     kinematics.csv's frame is each camera's own frame number (from the trigger, negative
     before it, for Phantom .cine files); t_ms is 0 at the onset: movie.toml's onset_frame,
-    else the cameras' trigger (.cine), else the first frame."""
+    else the cameras' trigger (.cine), else the first frame. A fly cut by one camera's image
+    border, or outside it, is measured from the cameras that hold all of its body (status
+    partial; each camera's view in view_<camera>)."""
     from .batch import process_all
     from .config import read_config
 

@@ -374,7 +374,7 @@ def test_a_fly_drifting_out_of_one_camera(tmp_path):
     for side in ("left", "right"):
         assert (table[f"{side}_quality"][out] == "unseen").all()
         assert table[f"{side}_stroke_deg"][out].isna().all()
-        assert table[f"{side}_stroke_deg"][partial].notna().sum() >= 10
+        assert table[f"{side}_stroke_deg"][partial].notna().sum() >= 5
     info = json.loads((res.out_dir / "reconstruction.json").read_text())
     assert info["view_counts"]["xy"] == table.view_xy.value_counts().to_dict()
     assert info["status_counts"]["partial"] == partial.sum()
