@@ -12,8 +12,8 @@ fully inside at least two cameras and no camera lost it (status ``ok``, or ``par
 some camera's view is cut or out); beyond an image border nothing is known, so that camera
 does not carve there (:func:`hullrec.carve.carve`) and the measures taken from single 2D
 silhouettes (the body axis, the pin's direction) leave a view that is not full out. A wing is
-measured only when at least two cameras' images hold all of it
-(:meth:`FrameReconstructor.wing_views`).
+measured only when at least two cameras' images hold all of it and a third its root
+(:meth:`FrameReconstructor.wing_views`, :func:`wing_constrained`).
 """
 
 from __future__ import annotations
