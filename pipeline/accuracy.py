@@ -18,7 +18,8 @@ from hullrec.angles import body_rotation
 
 from .tables import wrap_deg
 
-__all__ = ["ACCURACY_FLOORS", "MAX_PITCH_FOR_YAW_DEG", "accuracy", "front_stroke_per_beat"]
+__all__ = ["ACCURACY_FLOORS", "MAX_PITCH_FOR_YAW_DEG", "accuracy", "front_stroke_per_beat",
+           "large_errors", "separation"]
 
 #: Yaw and roll are compared only where the true |pitch| is below this (gimbal lock at 90°).
 MAX_PITCH_FOR_YAW_DEG = 75.0
@@ -108,4 +109,44 @@ def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
             meas_front = front_stroke_per_beat(m[f"{side}_stroke_deg"].to_numpy(), beats)
             errs.append(meas_front - true_front)
     out["phi_front_deg"] = _rms(np.concatenate(errs)) if errs else float("nan")
+    return out
+
+
+def large_errors(measured: pd.DataFrame, truth: pd.DataFrame, *, body_deg: float = 5.0,
+                 wing_deg: float = 10.0) -> pd.Series:
+    """Per frame of ``measured`` (a ``kinematics.csv`` table), whether its error is large: the
+    body frame more than ``body_deg`` from the true one, or a wing's stroke or deviation more
+    than ``wing_deg`` off (NaN where the body was not measured). Indexed by ``frame``."""
+    m = measured.set_index("frame")
+    t = truth.set_index("frame").reindex(m.index)
+    angles = ["body_yaw_deg", "body_pitch_deg", "body_roll_deg"]
+    r_m = body_rotation(*np.radians(m[angles].to_numpy()).T)
+    r_t = body_rotation(*np.radians(t[angles].to_numpy()).T)
+    cos = (np.trace(np.swapaxes(r_m, -1, -2) @ r_t, axis1=-2, axis2=-1) - 1) / 2
+    body = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    wing = np.zeros(len(m))
+    for side in ("left", "right"):
+        for q in ("stroke", "deviation"):
+            e = np.abs(np.asarray(wrap_deg(m[f"{side}_{q}_deg"] - t[f"{side}_{q}_deg"]), float))
+            wing = np.fmax(wing, e)
+    bad = (body > body_deg) | (wing > wing_deg)
+    return pd.Series(np.where(np.isfinite(body), bad, np.nan), index=m.index)
+
+
+def separation(scores: np.ndarray, bad: np.ndarray, threshold: float) -> dict:
+    """How well per-frame scores (high = good) separate frames with large errors
+    (``bad`` true) from the others: ``auc`` (probability that a bad frame scores below a good
+    one, ties half), the median scores of each, and the share of each below ``threshold``."""
+    scores, bad = np.asarray(scores, float), np.asarray(bad, float)
+    ok = np.isfinite(scores) & np.isfinite(bad)
+    s, b = scores[ok], bad[ok].astype(bool)
+    out = {"frames": int(ok.sum()), "bad_frames": int(b.sum())}
+    if b.any() and (~b).any():
+        ranks = pd.Series(s).rank().to_numpy()  # average ranks for ties
+        n_bad, n_good = int(b.sum()), int((~b).sum())
+        u = ranks[~b].sum() - n_good * (n_good + 1) / 2  # good frames ranked above bad
+        out.update(auc=float(u / (n_bad * n_good)), median_bad=float(np.median(s[b])),
+                   median_good=float(np.median(s[~b])),
+                   flagged_bad=float(np.mean(s[b] < threshold)),
+                   flagged_good=float(np.mean(s[~b] < threshold)))
     return out
