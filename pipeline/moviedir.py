@@ -16,6 +16,7 @@ settles the onset (:func:`resolve_onset`), so a bad movie fails before any work.
 
 from __future__ import annotations
 
+import logging
 import math
 import os
 from dataclasses import dataclass, field
@@ -30,7 +31,10 @@ from .errors import InputError
 from .movies import IMAGE_SUFFIXES, VIDEO_SUFFIXES, CameraReader, open_camera
 
 __all__ = ["FrameRange", "Movie", "MovieInfo", "camera_fps", "common_frames",
-           "find_camera_files", "is_movie_dir", "open_movie", "read_movie_toml", "resolve_onset"]
+           "find_camera_files", "is_movie_dir", "onset_note", "open_movie", "read_movie_toml",
+           "resolve_onset"]
+
+log = logging.getLogger(__name__)
 
 MOVIE_SUFFIXES = (".cine", *VIDEO_SUFFIXES)
 #: The keys ``movie.toml`` may hold (anything else is a typo, and an error).
@@ -302,6 +306,30 @@ def resolve_onset(given: int | None, trigger: int | None, frames: FrameRange,
     return frames.first, "first-frame"
 
 
+def onset_note(onset: int, source: str, frames: FrameRange) -> str | None:
+    """A word on how ``movie.toml``'s ``onset_frame`` was read, when that matters.
+
+    ``onset_frame`` is a camera frame number; older versions of hullrec read it as a 0-based
+    frame index, and the two agree only when the movie's first frame is number 0. For a
+    movie whose frames are numbered otherwise (a ``.cine``, an image folder starting at 1)
+    and whose onset comes from ``movie.toml``, the note says which numbering was used and
+    what the old reading would have been, so that an old ``movie.toml`` does not silently
+    change meaning.
+
+    Returns
+    -------
+    str or None
+        The note (one sentence), or None when the onset does not come from ``movie.toml`` or
+        the movie's first frame is number 0.
+    """
+    if source != "movie.toml" or frames.first == 0:
+        return None
+    return (f"onset_frame {onset} is read as a camera frame number (this movie's frames are "
+            f"numbered {frames.first}..{frames.last}, not from 0); read as a 0-based frame "
+            f"index, as older hullrec versions read it, it would be camera frame "
+            f"{frames.first + onset}")
+
+
 @dataclass
 class Movie:
     """An opened movie directory: readers for every camera of the calibration, and metadata.
@@ -331,6 +359,9 @@ class Movie:
         The camera frame number of the onset (t = 0).
     onset_source : str
         ``"movie.toml"``, ``"trigger"`` or ``"first-frame"`` (:func:`resolve_onset`).
+    onset_note : str or None
+        :func:`onset_note`: how ``movie.toml``'s ``onset_frame`` was read, for a movie whose
+        first frame is not number 0 (logged as a warning when the movie is opened).
     cropped : dict of str to (int, int)
         Cameras whose extra frames were left out: frames dropped at the start and at the end.
     """
@@ -347,6 +378,7 @@ class Movie:
     onset_frame: int = 0
     onset_source: str = "first-frame"
     cropped: dict = field(default_factory=dict)
+    onset_note: str | None = None
 
     @property
     def frame_numbers(self) -> np.ndarray:
@@ -366,10 +398,50 @@ class Movie:
     def __exit__(self, *exc) -> None:
         self.close()
 
+    def _check(self, i: int) -> int:
+        if not 0 <= i < self.n_frames:
+            raise IndexError(f"{self.path}: frame {i} out of range 0..{self.n_frames - 1}")
+        return i
+
     def read(self, i: int) -> list:
         """Frame ``i`` of the movie (0-based, camera number ``first_frame + i``) of every
-        camera, in calibration order."""
+        camera, in calibration order.
+
+        Raises
+        ------
+        IndexError
+            ``i`` is not among the movie's frames ``0 … n_frames − 1``.
+        """
+        i = self._check(int(i))
         return [r.read(i + self._skip(n)) for n, r in self.readers.items()]
+
+    def sample_at(self, indices) -> list[list]:
+        """Frames ``indices`` of the movie (0-based, as :meth:`read`) of every camera.
+
+        Each camera's frames are read in ascending order in one pass (a video decodes
+        forward), each camera at its own offset when its extra frames were cropped
+        (:attr:`cropped`).
+
+        Parameters
+        ----------
+        indices : sequence of int
+            Any order, repeats allowed.
+
+        Returns
+        -------
+        list (per index, in the order given) of lists (per camera, calibration order) of
+        2D arrays
+
+        Raises
+        ------
+        IndexError
+            An index not among the movie's frames.
+        """
+        want = [self._check(int(i)) for i in indices]
+        uniq = sorted(set(want))
+        per_cam = [r.sample([i + self._skip(n) for i in uniq]) for n, r in self.readers.items()]
+        at = {i: k for k, i in enumerate(uniq)}
+        return [[fs[at[i]] for fs in per_cam] for i in want]
 
     def sample(self, k: int, video_span: int = 512) -> tuple[np.ndarray, list[list]]:
         """About ``k`` frame sets spread through the movie, for the background model.
@@ -387,8 +459,7 @@ class Movie:
         if not all(r.random_access for r in self.readers.values()):
             span = min(span, max(video_span, k))
         idx = np.unique(np.linspace(0, span - 1, min(span, k)).round().astype(int))
-        per_cam = [r.sample(idx + self._skip(n)) for n, r in self.readers.items()]
-        return idx, [list(fs) for fs in zip(*per_cam, strict=True)]
+        return idx, self.sample_at(idx)
 
 
 #: Cameras a movie needs unless the user names the cameras to use.
@@ -484,8 +555,11 @@ def open_movie(path: str | os.PathLike, calibration: str | os.PathLike | None = 
         raise
     by_label = {label[n]: n for n in readers}
     fps = info.fps or file_fps or DEFAULT_FPS
+    note = onset_note(onset, source, frames)
+    if note is not None:
+        log.warning("%s: %s", path / "movie.toml", note)
     return Movie(path=path, name=path.resolve().name, info=info, calibration=calib,
                  calibration_path=calib_path, readers=readers, fps=float(fps),
                  n_frames=frames.n_frames, first_frame=frames.first, onset_frame=onset,
-                 onset_source=source,
+                 onset_source=source, onset_note=note,
                  cropped={by_label[k]: v for k, v in frames.cropped.items()})

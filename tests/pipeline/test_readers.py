@@ -333,6 +333,27 @@ def test_cameras_with_a_few_extra_frames_are_cropped(tmp_path, rng):
         np.testing.assert_array_equal(sampled[-1][1], frames["xz"][13])
 
 
+def test_frames_of_a_cropped_movie_are_read_at_each_cameras_offset(tmp_path, rng):
+    """``Movie.sample_at``: any order, repeats, each camera at its own offset; a frame beyond
+    the movie's is an error even where a camera holds an extra one."""
+    d, frames = _cine_movie(tmp_path, rng, {"xy": (-7, 14), "yz": (-5, 13)})
+    with open_movie(d, max_frame_mismatch=2) as m:
+        assert m.cropped == {"xy": (2, 0), "yz": (0, 1)}
+        want = [11, 0, 11, 4]
+        got = m.sample_at(want)
+        assert len(got) == 4 and all(len(fs) == 3 for fs in got)
+        for i, fs in zip(want, got, strict=True):
+            np.testing.assert_array_equal(fs[0], frames["xy"][i + 2])
+            np.testing.assert_array_equal(fs[1], frames["xz"][i])
+            np.testing.assert_array_equal(fs[2], frames["yz"][i])
+        assert m.sample_at([]) == []
+        for bad in (12, -1):
+            with pytest.raises(IndexError, match=rf"frame {bad} out of range 0\.\.11"):
+                m.sample_at([0, bad])
+            with pytest.raises(IndexError, match=rf"frame {bad} out of range 0\.\.11"):
+                m.read(bad)  # yz holds a 13th frame, the movie does not
+
+
 def test_cameras_that_disagree_are_named(tmp_path, rng):
     d, _ = _cine_movie(tmp_path, rng, {"yz": (-5, 13)})
     with pytest.raises(InputError, match=r"cameras have different frame counts: xy.cine 12 "
