@@ -45,7 +45,7 @@ from .moviedir import Movie, open_movie
 from .tables import WINGBEATS_COLUMNS, kinematics_table
 
 __all__ = ["ProcessResult", "draw_report", "frames_record", "input_key", "outputs_complete",
-           "process_movie", "reconstruct_movie", "recover_outputs"]
+           "process_movie", "reconstruct_movie", "recover_outputs", "template_indices"]
 
 #: The file written last into a movie's outputs: without it the folder is not complete.
 MARKER = "reconstruction.json"
@@ -54,6 +54,19 @@ MARKER = "reconstruction.json"
 TEMPLATE_FRAMES = 48
 
 log = logging.getLogger(__name__)
+
+
+def template_indices(n_frames: int) -> np.ndarray:
+    """The frames whose body voxels make the self-check's body template: about
+    :data:`TEMPLATE_FRAMES` spread evenly through a movie of ``n_frames`` frames.
+
+    Returns
+    -------
+    numpy.ndarray of int, shape (k,), k ≤ min(n_frames, TEMPLATE_FRAMES)
+        0-based frame indices of the movie, ascending, unique.
+    """
+    n = int(n_frames)
+    return np.unique(np.linspace(0, n - 1, min(n, TEMPLATE_FRAMES)).round().astype(int))
 
 
 @dataclass(frozen=True)
@@ -86,7 +99,7 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     cfg = config or ReconstructionConfig()
     t0 = time.perf_counter()
     n = movie.n_frames
-    template_frames = set(np.linspace(0, n - 1, min(n, TEMPLATE_FRAMES)).round().astype(int))
+    template_frames = set(template_indices(n).tolist())
     template_points = {}
     try:
         _, samples = movie.sample(cfg.background_frames)
@@ -338,10 +351,13 @@ def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
 
 def frames_record(movie: Movie) -> dict:
     """Where the movie's frames and onset came from, for ``summary.json`` and
-    ``reconstruction.json``: ``onset_source``, ``first_frame``, ``last_frame`` (camera frame
+    ``reconstruction.json``: ``onset_source``, ``onset_note`` (how ``movie.toml``'s
+    ``onset_frame`` was read when the movie's first frame is not number 0, else None:
+    :func:`pipeline.moviedir.onset_note`), ``first_frame``, ``last_frame`` (camera frame
     numbers) and ``frames_cropped`` (per camera whose extra frames were left out: ``start``,
     ``end``; empty when the cameras agreed)."""
-    return {"onset_source": movie.onset_source, "first_frame": int(movie.first_frame),
+    return {"onset_source": movie.onset_source, "onset_note": movie.onset_note,
+            "first_frame": int(movie.first_frame),
             "last_frame": int(movie.first_frame + movie.n_frames - 1),
             "frames_cropped": {n: {"start": int(a), "end": int(b)}
                                for n, (a, b) in movie.cropped.items()}}
