@@ -16,8 +16,9 @@ body voxels of 48 frames spread through the movie, carried into body coordinates
 kinematics; ``body_template.npz`` as ``hullrec process`` saved it, or measured again for
 outputs made before, :mod:`pipeline.source`) and each wing's measured model planform. The
 silhouettes are made by the movie's recorded segmentation levels (``reconstruction.json``)
-over a background estimated again from the same sampled frames, so the panels show what
-``fit_score`` measured.
+over a background estimated again from the same sampled frames, in the windows the
+self-check compared (:func:`window_centre`), so the panels show what ``fit_score``
+measured.
 
 Computation (geometry, drawing, ranking) is in pure functions on arrays; only
 :func:`write_overlay` and :func:`draw_overlay` touch files.
@@ -35,22 +36,14 @@ import cv2
 import numpy as np
 import pandas as pd
 
-from hullrec.morphology import Morphology
-from hullrec.selfcheck import compared_masks, model_masks
+from hullrec.reconstruct import FrameReconstructor, locate_fly
+from hullrec.selfcheck import _project, compared_masks, model_masks
 
 from .errors import InputError
-from .fitted import (
-    TEMPLATE_FILE,
-    Pose,
-    WingModel,
-    frame_pose,
-    posed_wings,
-    read_body_template,
-    read_fitted_movie,
-)
+from .fitted import Pose, WingModel, frame_pose, posed_wings, read_fitted_movie
 from .source import (
     check_rows,
-    measure_body_template,
+    movie_body_template,
     open_source,
     reader_indices,
     source_reconstructor,
@@ -58,7 +51,7 @@ from .source import (
 
 __all__ = ["OVERLAY_FORMATS", "OverlayResult", "ViewGeometry", "agreement_image",
            "compose_frame", "draw_overlay", "draw_view", "fly_geometry", "rank_frames",
-           "reader_indices", "to_canvas", "write_overlay"]
+           "reader_indices", "to_canvas", "window_centre", "write_overlay"]
 
 log = logging.getLogger(__name__)
 
@@ -116,12 +109,6 @@ class OverlayResult:
     sheet_scores: tuple = ()
 
 
-def _project(p: np.ndarray, x: np.ndarray) -> np.ndarray:
-    x = np.atleast_2d(x)
-    h = x @ p[:, :3].T + p[:, 3]
-    return h[:, :2] / h[:, 2:3]
-
-
 def fly_geometry(pose: Pose, model: WingModel, projections: np.ndarray,
                  body_x_mm: tuple[float, float]) -> list[ViewGeometry] | None:
     """Project the posed fly into every camera.
@@ -150,7 +137,7 @@ def fly_geometry(pose: Pose, model: WingModel, projections: np.ndarray,
     for p in projections:
         uv = _project(p, pts)
         out.append(ViewGeometry(centroid=uv[0], head=uv[1], tail=uv[2], dorsal=uv[3],
-                                hinges={s: _project(p, h)[0] for s, h in hinges.items()},
+                                hinges={s: _project(p, h[None])[0] for s, h in hinges.items()},
                                 wings={s: _project(p, w) for s, w in wings.items()}))
     return out
 
@@ -372,12 +359,39 @@ def _dice(s: np.ndarray, m: np.ndarray) -> float:
 
 
 def _body_extent(template: np.ndarray) -> tuple[float, float]:
-    """Tail and head ends along ``x_b`` (mm): the template's, else half the default body
-    length either way."""
-    if len(template):
-        return float(template[:, 0].min()), float(template[:, 0].max())
-    half = Morphology().body_length_mm / 2
-    return -half, half
+    """Tail and head ends along ``x_b`` (mm) of a (non-empty) body template."""
+    return float(template[:, 0].min()), float(template[:, 0].max())
+
+
+def window_centre(recon: FrameReconstructor, images: list, status: str | None,
+                  position: np.ndarray) -> np.ndarray:
+    """Where the self-check centred a frame's segmented windows.
+
+    ``hullrec process`` keeps the silhouettes of every frame its per-frame pass
+    reconstructed (status ``ok``), segmented in windows about the fly as located in that
+    frame (:func:`hullrec.reconstruct.locate_fly`), and the self-check compares those; the
+    other frames it segments about their fitted (smoothed or interpolated) position.
+
+    Parameters
+    ----------
+    recon : hullrec.reconstruct.FrameReconstructor
+    images : list of numpy.ndarray, shape (H, W)
+        The frame of every camera, calibration order.
+    status : str or None
+        The frame's ``status`` in ``kinematics.csv`` (None: no such column).
+    position : numpy.ndarray, shape (3,)
+        The frame's fitted body centroid (mm, lab frame).
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,)
+        The window centre (mm, lab frame).
+    """
+    if status == "ok":
+        centre, edge = locate_fly(recon.projections, images, recon.segmenters)
+        if centre is not None and not edge:
+            return centre
+    return np.asarray(position, float)
 
 
 def _parse_range(frames, table: pd.DataFrame) -> np.ndarray:
@@ -493,9 +507,7 @@ def write_overlay(out_dir: str | os.PathLike, *, movie: str | os.PathLike | None
         recon = source_reconstructor(fitted, src)
         proj = recon.projections
         depth = {n: r.bit_depth for n, r in src.readers.items()}
-        saved = out / TEMPLATE_FILE
-        body = read_body_template(saved) if saved.exists() else \
-            measure_body_template(src, recon, table)
+        body = movie_body_template(fitted, src=src, recon=recon)
         template = body.points
         extent = _body_extent(template)
         log.info("%s: body template of %d voxels (%s)", fitted.name, len(template),
@@ -546,14 +558,15 @@ def write_overlay(out_dir: str | os.PathLike, *, movie: str | os.PathLike | None
                         out / "kinematics.csv")
         chosen = [int(k) for k in order[:worst]]  # worst first
         ascending = sorted(chosen)  # (read in file order: videos decode forward)
-        per_cam = [r.sample(ascending) for r in src.readers.values()]
-        at = {k: j for j, k in enumerate(ascending)}
+        sets = dict(zip(ascending, src.sample_at(ascending), strict=True))
         spans = fitted.model.spans
         panels = []
         for row in chosen:
-            images = [fs[at[row]] for fs in per_cam]
+            images = sets[row]
             pose = frame_pose(table, row)
-            sil = recon.silhouettes(images, pose.position)
+            status = str(table["status"].iloc[row]) if "status" in table else None
+            sil = recon.silhouettes(images, window_centre(recon, images, status,
+                                                          pose.position))
             masks = model_masks(proj, [s.roi for s in sil], position=pose.position,
                                 rotation=pose.rotation, template=template,
                                 voxel_mm=body.voxel_mm, wings=pose.wings,

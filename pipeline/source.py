@@ -6,15 +6,19 @@ its tables comes from the original movie, the one ``reconstruction.json`` names:
 - :func:`find_recorded`: a recorded path, absolute (``hullrec process`` records absolute paths)
   or, in outputs made before, relative to the folder ``hullrec process`` ran in: looked for
   from the current folder, then from each folder above ``OUT/MOVIE``;
-- :func:`open_source`: the movie (``--movie`` and ``--calibration`` override the record);
+- :func:`open_source`: the movie (``--movie`` and ``--calibration`` override the record),
+  its cameras' extra frames cropped as ``hullrec process --max-frame-mismatch`` cropped them
+  (``frames_cropped``), and its frames checked against the recorded ``first_frame`` and
+  ``last_frame``;
 - :func:`source_reconstructor`: its frame reconstructor, with the recorded segmentation
   levels over a background estimated again from the same sampled frames (as
   :func:`hullrec.reconstruct.fit_reconstructor` made it);
 - :func:`measure_body_template`: the self-check's body template measured again from the
-  body voxels of the same :data:`TEMPLATE_FRAMES` frames, for outputs made before
-  ``body_template.npz`` was saved;
-- :func:`movie_body_template`: the saved template, else one measured again (logged), else a
-  one-line error.
+  body voxels of the same frames (:func:`pipeline.process.template_indices`), for outputs
+  made before ``body_template.npz`` was saved;
+- :func:`movie_body_template`: the saved template, else one measured again (a warning), else
+  a one-line error; an empty template is an error too (``hullrec overlay`` and ``hullrec
+  export-mesh`` alike).
 """
 
 from __future__ import annotations
@@ -35,10 +39,10 @@ from hullrec.selfcheck import body_template
 from .errors import InputError
 from .fitted import TEMPLATE_FILE, BodyTemplate, FittedMovie, frame_pose, read_body_template
 from .moviedir import Movie, is_movie_dir, open_movie
-from .process import TEMPLATE_FRAMES
+from .process import template_indices
 
-__all__ = ["TEMPLATE_FRAMES", "check_rows", "find_recorded", "measure_body_template",
-           "movie_body_template", "open_source", "reader_indices", "source_reconstructor"]
+__all__ = ["check_rows", "find_recorded", "measure_body_template", "movie_body_template",
+           "open_source", "reader_indices", "recorded_mismatch", "source_reconstructor"]
 
 log = logging.getLogger(__name__)
 
@@ -84,18 +88,74 @@ def find_recorded(recorded: str | os.PathLike, out_dir: str | os.PathLike, *,
     return p
 
 
+def recorded_mismatch(info: dict, name: str = "reconstruction.json") -> int:
+    """The ``--max-frame-mismatch`` that crops a movie as its outputs record.
+
+    Parameters
+    ----------
+    info : dict
+        ``reconstruction.json``: its ``frames_cropped`` (per camera, ``start`` and ``end``,
+        the frames left out at either end; absent or empty when the cameras agreed).
+    name : str
+        Named in errors (the file).
+
+    Returns
+    -------
+    int
+        The most frames any camera had cropped at either end (0 when none was): the
+        smallest tolerance with which :func:`pipeline.moviedir.common_frames` crops the
+        same cameras' files to the same frames again.
+
+    Raises
+    ------
+    InputError
+        ``frames_cropped`` is not a mapping of cameras to whole, non-negative ``start`` and
+        ``end``.
+    """
+    cropped = info.get("frames_cropped") or {}
+
+    def count(n) -> bool:
+        return isinstance(n, int) and not isinstance(n, bool) and n >= 0
+
+    if not (isinstance(cropped, dict) and all(
+            isinstance(c, dict) and count(c.get("start")) and count(c.get("end"))
+            for c in cropped.values())):
+        raise InputError(f"{name}: bad frames_cropped {cropped!r} (per camera, whole "
+                         "numbers start and end ≥ 0)")
+    return max((max(c["start"], c["end"]) for c in cropped.values()), default=0)
+
+
+def _check_frames(fitted: FittedMovie, movie: Movie) -> None:
+    """That the movie's frames are the recorded ``first_frame`` … ``last_frame`` (outputs
+    that record them)."""
+    rj = fitted.path / "reconstruction.json"
+    first, last = fitted.info.get("first_frame"), fitted.info.get("last_frame")
+    if first is None or last is None:
+        return
+    if not all(isinstance(v, int) and not isinstance(v, bool) for v in (first, last)):
+        raise InputError(f"{rj}: first_frame and last_frame must be whole numbers, got "
+                         f"{first!r} and {last!r}")
+    got = (movie.first_frame, movie.first_frame + movie.n_frames - 1)
+    if got != (first, last):
+        raise InputError(f"{movie.path}: frames {got[0]}..{got[1]}, but {rj} records frames "
+                         f"{first}..{last} (not the movie these outputs were made from?)")
+
+
 def open_source(fitted: FittedMovie, movie=None, calibration=None) -> Movie:
     """The movie the outputs were made from.
 
     ``movie`` overrides ``reconstruction.json``'s ``movie``; the calibration is ``calibration``
     if given, else (when the movie is the recorded one) the recorded ``calibration`` if it is
-    still there, else the movie's own.
+    still there, else the movie's own. Cameras that held extra frames are cropped as
+    ``hullrec process --max-frame-mismatch`` cropped them (:func:`recorded_mismatch`), so
+    frame ``i`` of the movie is again row ``i`` of ``kinematics.csv``.
 
     Raises
     ------
     InputError
-        No movie recorded or given, a movie that is not there, or one :func:`open_movie`
-        refuses.
+        No movie recorded or given, a movie that is not there, one :func:`open_movie`
+        refuses, or one whose frames are not the recorded ``first_frame`` …
+        ``last_frame``.
     """
     rj = fitted.path / "reconstruction.json"
     if movie is not None:
@@ -111,7 +171,14 @@ def open_source(fitted: FittedMovie, movie=None, calibration=None) -> Movie:
     if cal is None and movie is None and fitted.info.get("calibration"):
         recorded = find_recorded(fitted.info["calibration"], fitted.path, is_dir=False)
         cal = recorded if recorded.is_file() else None
-    return open_movie(src, cal, fitted.info.get("cameras"))
+    tolerance = recorded_mismatch(fitted.info, str(rj))
+    opened = open_movie(src, cal, fitted.info.get("cameras"), max_frame_mismatch=tolerance)
+    try:
+        _check_frames(fitted, opened)
+    except BaseException:
+        opened.close()
+        raise
+    return opened
 
 
 def _rebuild_segmenters(samples: list, levels: dict, names, percentile: float) -> tuple:
@@ -164,8 +231,8 @@ def measure_body_template(src: Movie, recon: FrameReconstructor,
                           table: pd.DataFrame) -> BodyTemplate:
     """The self-check's body template measured again from the movie.
 
-    The body voxels of :data:`TEMPLATE_FRAMES` frames spread through the movie (as
-    ``hullrec process`` chose them; reader index = table row), carried into body
+    The body voxels of the frames ``hullrec process`` chose
+    (:func:`pipeline.process.template_indices`; movie frame = table row), carried into body
     coordinates by the table's poses (:func:`hullrec.selfcheck.body_template`).
 
     Returns
@@ -173,12 +240,10 @@ def measure_body_template(src: Movie, recon: FrameReconstructor,
     BodyTemplate
         Empty points when no sampled frame had a body and a pose.
     """
-    n = src.n_frames
-    want = np.unique(np.linspace(0, n - 1, min(n, TEMPLATE_FRAMES)).round().astype(int))
-    per_cam = [r.sample(want) for r in src.readers.values()]
+    want = template_indices(src.n_frames)
     points, centroids, rots = [], [], []
-    for k, i in enumerate(want):
-        res = recon([fs[k] for fs in per_cam], keep_hull=True)
+    for i, frames in zip(want, src.sample_at(want), strict=True):
+        res = recon(frames, keep_hull=True)
         pose = frame_pose(table, int(i))
         if res.status != "ok" or res.hull is None or not pose.measured:
             continue
@@ -192,16 +257,24 @@ def measure_body_template(src: Movie, recon: FrameReconstructor,
                         source=f"measured again from {src.path} ({len(points)} frames)")
 
 
-def movie_body_template(fitted: FittedMovie, movie=None, calibration=None) -> BodyTemplate:
+def movie_body_template(fitted: FittedMovie, movie=None, calibration=None, *,
+                        src: Movie | None = None,
+                        recon: FrameReconstructor | None = None) -> BodyTemplate:
     """The movie's body template: ``OUT/MOVIE/body_template.npz`` if it is there, else
-    measured again from the movie (with a log message; outputs made before the template was
+    measured again from the movie (with a warning; outputs made before the template was
     saved).
 
     Parameters
     ----------
     fitted : pipeline.fitted.FittedMovie
     movie, calibration : path-like, optional
-        As for :func:`open_source` (used only without a saved template).
+        As for :func:`open_source` (used only without a saved template and without
+        ``src``).
+    src : pipeline.moviedir.Movie, optional
+        The movie, already opened (:func:`open_source`), to measure the template from;
+        default: opened here when needed.
+    recon : hullrec.reconstruct.FrameReconstructor, optional
+        Its reconstructor (:func:`source_reconstructor`), if already made.
 
     Raises
     ------
@@ -212,6 +285,8 @@ def movie_body_template(fitted: FittedMovie, movie=None, calibration=None) -> Bo
     saved = fitted.path / TEMPLATE_FILE
     if saved.exists():
         template = read_body_template(saved)
+    elif src is not None:
+        template = _measure_again(fitted, src, recon)
     else:
         try:
             src_cm = open_source(fitted, movie, calibration)
@@ -219,26 +294,31 @@ def movie_body_template(fitted: FittedMovie, movie=None, calibration=None) -> Bo
             raise InputError(f"{fitted.path}: no {TEMPLATE_FILE} to take the body from, and "
                              f"no movie to measure it again ({exc}; or --schematic-body for "
                              "an assumed body)") from None
-        log.warning("%s: no %s (outputs made before it was saved); measuring the body template "
-                    "again from %s (hullrec process --overwrite saves it)", fitted.path,
-                    TEMPLATE_FILE, src_cm.path)
-        with src_cm as src:
-            check_rows(fitted, src)
-            template = measure_body_template(src, source_reconstructor(fitted, src),
-                                             fitted.table)
+        with src_cm as opened:
+            template = _measure_again(fitted, opened, None)
     if not len(template.points):
         raise InputError(f"{template.source}: the body template is empty (no sampled frame's "
                          "body was measured)")
     return template
 
 
+def _measure_again(fitted: FittedMovie, src: Movie,
+                   recon: FrameReconstructor | None) -> BodyTemplate:
+    log.warning("%s: no %s (outputs made before it was saved); measuring the body template "
+                "again from %s (hullrec process --overwrite saves it)", fitted.path,
+                TEMPLATE_FILE, src.path)
+    check_rows(fitted, src)
+    return measure_body_template(src, recon or source_reconstructor(fitted, src),
+                                 fitted.table)
+
+
 def reader_indices(frames: np.ndarray, first_frame: int, n_frames: int) -> np.ndarray:
     """Reader indices of the ``frame`` numbers of a movie's kinematics table.
 
     ``kinematics.csv`` has one row per frame of the movie, numbered either from 0 or from the
-    camera's own first frame number (``CameraReader.first_frame``; negative before a trigger
-    for a ``.cine``); the index of frame ``f`` is ``f - first`` for the numbering its first
-    row shows.
+    movie's first frame number (``Movie.first_frame``: the cameras' own number of the
+    movie's first frame, after any cropping; negative before a trigger for a ``.cine``); the
+    index of frame ``f`` is ``f - first`` for the numbering its first row shows.
 
     Raises
     ------
@@ -250,7 +330,7 @@ def reader_indices(frames: np.ndarray, first_frame: int, n_frames: int) -> np.nd
         raise ValueError(f"{len(frames)} rows for a movie of {n_frames} frames")
     start = int(frames[0])
     if start not in (first_frame, 0):
-        raise ValueError(f"frames start at {start}, neither 0 nor the camera's first frame "
+        raise ValueError(f"frames start at {start}, neither 0 nor the movie's first frame "
                          f"number ({first_frame})")
     idx = frames - start
     if not np.array_equal(idx, np.arange(n_frames)):
@@ -267,9 +347,8 @@ def check_rows(fitted: FittedMovie, src: Movie) -> None:
     InputError
         The table does not match the movie.
     """
-    first = next(iter(src.readers.values())).first_frame
     try:
-        reader_indices(fitted.table["frame"].to_numpy(), first, src.n_frames)
+        reader_indices(fitted.table["frame"].to_numpy(), src.first_frame, src.n_frames)
     except ValueError as exc:
         raise InputError(f"{fitted.path / 'kinematics.csv'} does not match {src.path}: "
                          f"{exc}") from None

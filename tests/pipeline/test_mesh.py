@@ -18,7 +18,7 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from hullrec.config import ReconstructionConfig
-from pipeline import source
+from pipeline import process
 from pipeline.cli import cli
 from pipeline.errors import InputError
 from pipeline.fitted import TEMPLATE_FILE, BodyTemplate, write_body_template
@@ -307,7 +307,7 @@ def test_outputs_without_a_template_measure_the_body_again(truth_outputs, tmp_pa
     """Outputs made before ``body_template.npz``: the body measured again from the movie's
     own voxels (4 frames here instead of 48, for speed), with a warning; the rendered fly
     (2.4 mm long) at the true pose."""
-    monkeypatch.setattr(source, "TEMPLATE_FRAMES", 4)
+    monkeypatch.setattr(process, "TEMPLATE_FRAMES", 4)
     out, _ = truth_outputs
     copy = tmp_path / "out" / "movie"
     shutil.copytree(out, copy, ignore=shutil.ignore_patterns("overlay*"))

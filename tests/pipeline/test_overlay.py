@@ -21,7 +21,7 @@ from calibration import project, read_calibration, to_z_up
 from hullrec.angles import body_rotation
 from hullrec.carve import projection_matrices
 from hullrec.config import ReconstructionConfig
-from pipeline import source
+from pipeline import process, source
 from pipeline.cli import cli
 from pipeline.errors import InputError
 from pipeline.fitted import Pose, WingModel, frame_pose, read_fitted_movie
@@ -50,7 +50,7 @@ def _few_template_frames(request, monkeypatch):
     """The body template from 4 frames instead of 48 (speed), except in the slow test, which
     must reproduce the self-check."""
     if request.node.get_closest_marker("slow") is None:
-        monkeypatch.setattr(source, "TEMPLATE_FRAMES", 4)
+        monkeypatch.setattr(process, "TEMPLATE_FRAMES", 4)
 
 
 def _rig():
@@ -110,6 +110,25 @@ def test_the_true_centroid_lands_on_the_body_in_the_generated_movie(truth_output
                 hinge, tip = outline[0], outline[len(outline) // 2 - 1]
                 tu, tv = np.rint(hinge + 0.8 * (tip - hinge)).astype(int)  # on the span axis
                 assert img[tv, tu] < 0.75 * bg  # a wing (or the body behind it)
+
+
+def test_the_sheet_windows_are_centred_where_the_self_check_centred_them(truth_outputs):
+    """A frame the per-frame pass reconstructed (``ok``): about the fly located in it, as
+    the silhouettes the self-check kept; any other: about its fitted position."""
+    from hullrec.reconstruct import locate_fly
+    from pipeline.overlay import window_centre
+
+    out, _ = truth_outputs
+    fitted = read_fitted_movie(out)
+    with source.open_source(fitted) as src:
+        recon = source.source_reconstructor(fitted, src)
+        images = src.read(3)
+    pos = frame_pose(fitted.table, 3).position
+    located, edge = locate_fly(recon.projections, images, recon.segmenters)
+    assert not edge and 0 < np.linalg.norm(located - pos) < 0.5
+    np.testing.assert_array_equal(window_centre(recon, images, "ok", pos), located)
+    for status in ("no-body", "edge", None):
+        np.testing.assert_array_equal(window_centre(recon, images, status, pos), pos)
 
 
 def test_reader_indices_take_either_numbering():
@@ -222,6 +241,23 @@ def test_a_moved_movie_is_a_clear_error(truth_outputs, tmp_path):
     assert r.exit_code == 1 and "does not match" in r.output
 
 
+def test_an_empty_body_template_is_a_clear_error(truth_outputs, tmp_path):
+    """As for ``hullrec export-mesh``: a template without voxels is a one-line error (no
+    default body axis drawn), and nothing is written."""
+    from pipeline.fitted import TEMPLATE_FILE, BodyTemplate, write_body_template
+
+    out, _ = truth_outputs
+    copy = tmp_path / "movie"
+    shutil.copytree(out, copy, ignore=shutil.ignore_patterns("overlay*"))
+    write_body_template(copy / TEMPLATE_FILE, BodyTemplate(np.empty((0, 3)), 0.05))
+    with pytest.raises(InputError, match=r"body_template\.npz: the body template is empty"):
+        write_overlay(copy, frames=(0, 2), worst=1)
+    r = CliRunner().invoke(cli, ["overlay", str(copy)])
+    assert r.exit_code == 1 and "Traceback" not in r.output
+    assert "the body template is empty" in r.output
+    assert not list(copy.glob("*overlay*"))
+
+
 def test_a_relative_record_of_older_outputs_is_found_from_another_folder(truth_outputs,
                                                                         tmp_path, monkeypatch):
     """Outputs made when ``reconstruction.json`` recorded the paths as given (``hullrec
@@ -293,4 +329,4 @@ def test_overlay_of_the_processed_sample(sample_outputs):
     worst = table.sort_values("fit_score", kind="stable").frame.iloc[:4].tolist()
     assert list(res.sheet_frames) == worst
     fits = table.set_index("frame").loc[worst, [f"fit_{c}" for c in CAMS]].to_numpy()
-    np.testing.assert_allclose(np.array(res.sheet_scores), fits, atol=0.01)
+    np.testing.assert_allclose(np.array(res.sheet_scores), fits, atol=0.002)
