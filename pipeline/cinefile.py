@@ -401,7 +401,8 @@ def write_cine(path: str | os.PathLike, frames: Iterable[np.ndarray], info: Cine
 # Reading
 
 
-def parse_cine_header(data: bytes, name: str = ".cine") -> CineInfo:
+def parse_cine_header(data: bytes, name: str = ".cine",
+                      file_size: int | None = None) -> CineInfo:
     """What the first bytes of a ``.cine`` say: header, bitmap header and setup.
 
     A setup field counts only when the setup's length covers it (older software versions
@@ -414,16 +415,32 @@ def parse_cine_header(data: bytes, name: str = ".cine") -> CineInfo:
         The file's start: up to the end of its setup (:data:`MAX_HEADER_BYTES` is enough).
     name : str
         Named in errors.
+    file_size : int, optional
+        The whole file's size (bytes). When given, the header's counts and offsets must fit
+        in it: at least one image, no more than the recording's total, the image offsets
+        (8 bytes per image) within the file, the bitmap header and the setup starting
+        inside it. A damaged header would otherwise make a reader loop over billions of
+        images.
 
     Raises
     ------
     InputError
-        Not a ``.cine``, or a header too short or inconsistent to read.
+        Not a ``.cine``, or a header too short or inconsistent to read, or (with
+        ``file_size``) one that claims more than the file holds.
     """
     if len(data) < HEADER_SIZE or data[:2] != b"CI":
         raise InputError(f"{name}: not a Phantom .cine (no CINEFILEHEADER)")
-    (_, _, _, _, _, _, first_no, count, off_bitmap, off_setup, _,
+    (_, _, _, _, _, total, first_no, count, off_bitmap, off_setup, off_offsets,
      trigger) = struct.unpack_from("<2sHHHiIiIIIIQ", data)
+    if file_size is not None:
+        if count == 0:
+            raise InputError(f"{name}: the .cine holds no images")
+        if count > total:
+            raise InputError(f"{name}: damaged .cine (its header claims {count} images of a "
+                             f"recording of {total})")
+        if off_offsets + 8 * count > file_size or max(off_bitmap, off_setup) >= file_size:
+            raise InputError(f"{name}: damaged .cine (its header claims {count} images, more "
+                             f"than its {file_size} bytes hold)")
     if off_bitmap + BITMAP_SIZE > len(data):
         raise InputError(f"{name}: damaged .cine (no bitmap header at byte {off_bitmap})")
     _, width, height, _, bit_count, _, _, _, _, _, _ = struct.unpack_from("<IiiHHIIiiII", data,
@@ -452,19 +469,22 @@ def parse_cine_header(data: bytes, name: str = ".cine") -> CineInfo:
 
 
 def read_cine_info(path: str | os.PathLike) -> CineInfo:
-    """:func:`parse_cine_header` of a file.
+    """:func:`parse_cine_header` of a file, its counts and offsets checked against the
+    file's size.
 
     Raises
     ------
     InputError
-        The file is missing, unreadable or not a readable ``.cine`` header.
+        The file is missing, unreadable, not a readable ``.cine`` header, or a header that
+        claims more images than the file holds.
     """
     path = Path(path)
     try:
         with open(path, "rb") as f:
             data = f.read(MAX_HEADER_BYTES)
+            size = os.fstat(f.fileno()).st_size
     except FileNotFoundError:
         raise InputError(f"{path}: movie file not found") from None
     except OSError as exc:
         raise InputError(f"{path}: cannot read ({exc.strerror})") from None
-    return parse_cine_header(data, str(path))
+    return parse_cine_header(data, str(path), file_size=size)

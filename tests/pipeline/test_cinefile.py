@@ -1,6 +1,7 @@
 """The Phantom .cine format: headers written and read back, images stored bottom-up, files that
 pims reads frame for frame, the header of a real file."""
 
+import importlib.util
 import struct
 
 import numpy as np
@@ -159,15 +160,94 @@ def test_not_a_cine_header():
         parse_cine_header(cine_header(_info())[:60], "x.cine")
 
 
+def _patched(good: bytes, offset: int, fmt: str, *values) -> bytes:
+    data = bytearray(good)
+    struct.pack_into(fmt, data, offset, *values)
+    return bytes(data)
+
+
+def test_a_header_that_claims_more_than_the_file_holds(tmp_path, rng):
+    """``read_cine_info`` checks the header's counts and offsets against the file's size
+    (``CineReader`` relies on it): one line naming the file, before pims reads anything."""
+    info = _info(8, 8)
+    path = tmp_path / "xy.cine"
+    write_cine(path, _frames(rng, info), info)
+    good = path.read_bytes()
+    assert read_cine_info(path) == info
+    off_offsets = struct.unpack_from("<I", good, 32)[0]
+    cases = [
+        (_patched(good, 20, "<I", 0), "the .cine holds no images"),  # ImageCount
+        (_patched(good, 20, "<I", 13), r"claims 13 images of a recording of 12"),
+        (_patched(_patched(good, 12, "<I", 10**9), 20, "<I", 10**9),  # and TotalImageCount
+         rf"claims 1000000000 images, more than its {len(good)} bytes hold"),
+        (_patched(good, 28, "<I", len(good)), "more than its"),  # OffSetup past the end
+        (good[:off_offsets + 8 * 11], r"claims 12 images, more than its \d+ bytes hold"),
+    ]
+    for data, message in cases:
+        path.write_bytes(data)
+        with pytest.raises(InputError, match=rf"xy\.cine: .*{message}"):
+            read_cine_info(path)
+        if importlib.util.find_spec("pims") is not None:
+            with pytest.raises(InputError, match=message):
+                CineReader(path)
+    # the header's bytes alone are not checked against a size they do not know
+    assert parse_cine_header(_patched(good, 20, "<I", 13)[:4096]).image_count == 13
+
+
+#: Setup fields whose values in the real file are its camera's own rather than what a
+#: ``CineInfo`` holds: post-trigger images, first image and image count of the recording
+#: (not of the saved cut), the sensor's black and white levels, and the description (which
+#: in this file begins with a NUL byte). Each is checked at its offset for the value the
+#: real file holds instead of against hullrec's bytes.
+CAMERAS_OWN = {"post_trigger_16": 1, "post_trigger": 1, "first_image": -100,
+               "image_count": 1000, "black_level": 64, "white_level": 4064}
+DESCRIPTION = {"description_old", "description"}
+
+
 def test_a_real_cine_header(shared_data):
-    """The setup fields sit where the format document puts them: a real Phantom file (software
-    781, 12-bit data in 16-bit words) read without pims."""
+    """The fields sit where the format document puts them: a real Phantom file (software
+    781, 12-bit data in 16-bit words) read without pims, and every byte hullrec writes for a
+    field compared with the real file's bytes at that field's offset."""
+    from dataclasses import replace
+
+    from pipeline.cinefile import _SETUP, MAX_HEADER_BYTES
+
     path = shared_data / "cine" / "cine_781.cine"
     info = read_cine_info(path)
     assert (info.width, info.height, info.bit_count, info.real_bpp) == (256, 256, 16, 12)
     assert (info.first_image_no, info.image_count, info.last_image_no) == (-5417, 15, -5403)
     assert (info.fps, info.exposure_ns, info.software_version) == (90000.0, 10_000, 781)
     assert info.trigger_time == "2019-02-26T23:17:26.525629Z"
-    # the same fields written by hullrec land at the same places
-    again = parse_cine_header(cine_header(info))
-    assert again == info
+    real = path.read_bytes()[:MAX_HEADER_BYTES]
+    mine = cine_header(info)
+    assert parse_cine_header(mine) == info
+
+    def same(a, b, what):
+        assert mine[a:b] == real[a:b], (what, mine[a:b], real[a:b])
+
+    # CINEFILEHEADER: type, header size, compression, version; first image number and image
+    # count; bitmap and setup offsets; trigger time (bytes 8-16 are the whole recording's
+    # first image and count, 32-36 the image offsets' place, which the tagged blocks set)
+    for a, b, what in ((0, 8, "type .. version"), (16, 24, "first image, count"),
+                       (24, 32, "offsets of bitmap and setup"), (36, 44, "trigger time")):
+        same(a, b, what)
+    # BITMAPINFOHEADER: size, width, height, planes, bit count, compression, image size;
+    # colours used and important (68-76: pixels per metre, left 0)
+    same(44, 68, "bitmap size .. image size")
+    same(76, 84, "colours")
+    setup = struct.unpack_from("<I", real, 28)[0]
+    checked = []
+    for name, (off, fmt) in _SETUP.items():
+        a, b = setup + off, setup + off + struct.calcsize("<" + fmt)
+        if name in CAMERAS_OWN:
+            assert struct.unpack_from("<" + fmt, real, a)[0] == CAMERAS_OWN[name], name
+        elif name in DESCRIPTION:
+            # the real text after its leading NUL, written by hullrec after any first byte
+            text = real[a + 1:b].split(b"\0", 1)[0]
+            assert text.startswith(b"ingle bubble burst."), name
+            again = cine_header(replace(info, description="S" + text.decode()))
+            assert again[a + 1:a + 1 + len(text)] == text, name
+        else:
+            same(a, b, name)
+            checked.append(name)
+    assert len(checked) == len(_SETUP) - len(CAMERAS_OWN) - len(DESCRIPTION) == 15
