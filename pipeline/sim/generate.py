@@ -18,8 +18,10 @@ the onset, no ``onset_frame`` (the onset is taken from the trigger).
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
+import math
 import os
 import shutil
 import time
@@ -169,7 +171,58 @@ def _movie_toml(fps, onset, pulse_ms, notes):
     return "\n".join(lines) + "\n"
 
 
-def _check_format(options: GenerateOptions) -> None:
+def _cine_info(path: Path, options: GenerateOptions, *, size: tuple[int, int],
+               first_no: int, frames: int, exposure_us: float, description: str = ""
+               ) -> CineInfo:
+    """The header of one camera's ``.cine``, checked (:meth:`CineInfo.check`).
+
+    Parameters
+    ----------
+    path : Path
+        The file, or the movie directory (named in errors).
+    options : GenerateOptions
+        Its ``cine_bits`` and ``fps``.
+    size : (int, int)
+        Width and height (px).
+    first_no : int
+        The first image's number (from the trigger).
+    frames : int
+    exposure_us : float
+    description : str
+
+    Raises
+    ------
+    InputError
+        A header the format cannot hold (image numbers beyond 32 bits, from
+        ``--trigger-offset``; an exposure of 2³² ns, 4.29 s, or more; an image side beyond
+        65535 px; image times before 1970 or after 2106), naming the file and the problem.
+    """
+    if not (math.isfinite(exposure_us) and exposure_us >= 0):
+        raise InputError(f"{path}: exposure {exposure_us!r} µs (a .cine needs a finite one)")
+    bits = options.cine_bits
+    info = CineInfo(width=int(size[0]), height=int(size[1]), bit_count=8 if bits == 8 else 16,
+                    real_bpp=bits, fps=float(options.fps),
+                    exposure_ns=round(exposure_us * 1000), first_image_no=int(first_no),
+                    image_count=int(frames), description=description)
+    try:
+        info.check()
+    except ValueError as exc:
+        raise InputError(f"{path}: a .cine header cannot hold this movie: {exc} (see "
+                         "--trigger-offset, --exposure-us, --image-size, --frames)") from None
+    return info
+
+
+def _check_format(options: GenerateOptions, out: Path, *, sizes, first_no: int, frames: int,
+                  exposure_us: float) -> None:
+    """The movie format and, for a ``.cine``, its headers (:func:`_cine_info`) before any
+    work; ``sizes``: each camera's (width, height) as far as known.
+
+    Raises
+    ------
+    InputError
+        An unknown format, a trigger offset without ``.cine``, a bit depth or frame rate a
+        ``.cine`` cannot record, or a header it cannot hold.
+    """
     if options.movie_format not in FORMATS:
         raise InputError(f"unknown movie format {options.movie_format!r} (choose from "
                          f"{', '.join(FORMATS)})")
@@ -177,10 +230,15 @@ def _check_format(options: GenerateOptions) -> None:
     if options.trigger_offset and not cine:
         raise InputError("a trigger offset needs the .cine format (only a .cine records its "
                          "trigger): use --format cine")
-    if cine and options.cine_bits not in CINE_BITS:
+    if not cine:
+        return
+    if options.cine_bits not in CINE_BITS:
         raise InputError(f"a .cine of {options.cine_bits} bits: choose 8, 12 or 16")
-    if cine and not float(options.fps).is_integer():
+    if not float(options.fps).is_integer():
         raise InputError(f"--fps {options.fps:g}: a .cine records a whole frame rate (Hz)")
+    for size in sizes:
+        _cine_info(out, options, size=size, first_no=first_no, frames=frames,
+                   exposure_us=exposure_us)
 
 
 def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
@@ -192,25 +250,35 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     out = Path(out_dir)
     if out.exists() and any(out.iterdir()) and not overwrite:
         raise FileExistsError(f"{out}: exists and is not empty (use --overwrite)")
-    _check_format(options)
     video = options.movie_format == "avi"
     cine = options.movie_format == "cine"
-    w, h = options.image_size
-    if video and options.vary is None and (w % 2 or h % 2):
-        raise InputError(f"--image-size {w}x{h}: a video needs an even width and height "
-                         "(or use --format png)")
     sc = SCENARIOS[options.scenario]
     if options.pre_ms is not None:
         sc = replace(sc, pre_ms=options.pre_ms)
     frames = options.frames or sc.frames
     fps = options.fps
-    rng = np.random.default_rng(options.seed)
     variation = None if options.vary is None else draw_variation(options.vary)
+    if variation is not None:
+        sc = variation.scenario(sc)
+    onset = round(sc.pre_ms * 1e-3 * fps)
+    # the cameras' frame numbers: from the trigger for a .cine (trigger_offset frames after
+    # the onset), from 0 otherwise
+    first_no = -(onset + options.trigger_offset) if cine else 0
+    onset_no = first_no + onset
+    # (a family draw's images may grow to hold the fly's path: checked again when written)
+    _check_format(options, out, first_no=first_no, frames=frames,
+                  sizes=[options.image_size] if variation is None else
+                  [c.size for c in variation.cameras],
+                  exposure_us=(options.optics if variation is None else
+                               variation.optics).exposure_us)
+    w, h = options.image_size
+    if video and options.vary is None and (w % 2 or h % 2):
+        raise InputError(f"--image-size {w}x{h}: a video needs an even width and height "
+                         "(or use --format png)")
+    rng = np.random.default_rng(options.seed)
     if variation is None:
         rig = lab_rig(seed=options.seed, size=options.image_size,
                       mm_per_px=options.mm_per_px or sc.mm_per_px)
-    else:
-        sc = variation.scenario(sc)
     phase = float(rng.uniform(0, 360))
     cfg = flight_config(sc, fps=fps, frames=frames, controller=options.controller,
                         pulse_ms=options.pulse_ms)
@@ -226,13 +294,8 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
         accel, result = pulse_for_deflection(cfg, sc.deflection_deg)
     log.info("simulated the flight in %.1f s", time.perf_counter() - t0)
 
-    onset = round(sc.pre_ms * 1e-3 * fps)
     frame_idx = np.arange(frames)
     t_frames = (frame_idx - onset) / fps
-    # the cameras' frame numbers: from the trigger for a .cine (trigger_offset frames after
-    # the onset), from 0 otherwise
-    first_no = -(onset + options.trigger_offset) if cine else 0
-    onset_no = first_no + onset
     # centre the fly's path in the cameras' common view
     provisional = flight_states(result, t_frames, sc, np.zeros(3))
     origin = -provisional.position.mean(axis=0)
@@ -268,15 +331,16 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
     notes = (f"hullrec generate --scenario {sc.name} --seed {options.seed}{vary}: "
              f"{sc.description}")
     bits = options.cine_bits if cine else 8
+    writers: list = []
     try:
-        if cine:
-            writers = [CineWriter(tmp / f"{c.name}.cine", CineInfo(
-                width=c.width, height=c.height, bit_count=8 if bits == 8 else 16,
-                real_bpp=bits, fps=float(fps), exposure_ns=round(optics.exposure_us * 1000),
-                first_image_no=first_no, image_count=frames, description=notes))
-                for c in rig.cameras]
-        else:
-            writers = [FrameWriter(tmp / (f"{n}.avi" if video else n)) for n in rig.names]
+        for c in rig.cameras:
+            if cine:
+                path = tmp / f"{c.name}.cine"
+                writers.append(CineWriter(path, _cine_info(
+                    out / path.name, options, size=(c.width, c.height), first_no=first_no,
+                    frames=frames, exposure_us=optics.exposure_us, description=notes)))
+            else:
+                writers.append(FrameWriter(tmp / (f"{c.name}.avi" if video else c.name)))
         t0 = time.perf_counter()
         for i in tqdm(range(frames), desc=f"render {out.name}", unit="frame",
                       disable=None if progress else True):
@@ -346,6 +410,9 @@ def generate_movie(out_dir: str | os.PathLike, options: GenerateOptions, *,
         }
         atomic_write_text(tmp / "truth.json", json.dumps(truth, indent=2) + "\n")
     except BaseException:
+        for w in writers:  # (those closed already: nothing to do)
+            with contextlib.suppress(OSError):
+                w.close(ok=False)
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     if out.exists():

@@ -1,6 +1,7 @@
 """``hullrec generate`` writes a complete, self-consistent, reproducible movie directory."""
 
 import json
+import re
 import tomllib
 
 import numpy as np
@@ -161,3 +162,54 @@ def test_generate_cine(tmp_path):
     assert info["cine"]["real_bpp"] == 12 and info["cine"]["trigger_offset_frames"] == -2
     bad = CliRunner().invoke(cli, ["generate", str(tmp_path / "x"), "--trigger-offset", "3"])
     assert bad.exit_code == 2 and "--trigger-offset needs --format cine" in bad.output
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--trigger-offset", "3000000000"], r"image numbers -3000000004\.\.-2999999999 out of "
+                                         r"range"),
+    (["--exposure-us", "4300000"], r"exposure 4300000000 ns out of range"),
+    (["--image-size", "70000x80"], r"image size 70000×80 out of range"),
+])
+def test_a_cine_header_that_cannot_be_written_is_a_clear_error(tmp_path, extra, message):
+    """Numbers a .cine header cannot hold: a one-line error naming the movie, before any
+    work, and nothing written."""
+    out = tmp_path / "big"
+    r = CliRunner().invoke(cli, ["generate", str(out), *_CINE_ARGS, "--format", "cine", *extra])
+    assert r.exit_code == 1 and "Traceback" not in r.output, r.output
+    assert f"{out}: a .cine header cannot hold this movie" in r.output
+    assert len(r.output.strip().splitlines()) == 1
+    assert re.search(message, r.output), r.output
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_render_error_closes_every_camera_file(tmp_path, monkeypatch):
+    """A failure while rendering: no camera file left open, no folder left behind."""
+    import os
+
+    from pipeline.sim import generate
+
+    calls = []
+
+    def fail_on_the_second(self, *args, **kwargs):
+        calls.append(1)
+        if len(calls) == 2:
+            raise RuntimeError("render failed")
+        return real(self, *args, **kwargs)
+
+    real = generate.Renderer.render
+    monkeypatch.setattr(generate.Renderer, "render", fail_on_the_second)
+    opts = GenerateOptions(scenario="hover", frames=4, seed=1, image_size=(48, 40),
+                           pulse_accel=0.0, movie_format="cine")
+    fd_dir = "/proc/self/fd"
+    with pytest.raises(RuntimeError, match="render failed") as err:
+        generate_movie(tmp_path / "m", opts, progress=False)
+    assert err.value is not None  # (the traceback, and its frames, are still alive here)
+    if os.path.isdir(fd_dir):
+        open_files = []
+        for fd in os.listdir(fd_dir):
+            try:
+                open_files.append(os.readlink(os.path.join(fd_dir, fd)))
+            except OSError:
+                continue
+        assert not [f for f in open_files if str(tmp_path) in f], open_files
+    assert list(tmp_path.iterdir()) == []
