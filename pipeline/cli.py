@@ -695,7 +695,9 @@ def overlay(out_dir, movie_dir, calibration, frame_range, every, scale, fmt, pla
 @click.argument("out_dir", type=click.Path(file_okay=False))
 @click.option("--frame", type=int, required=True, help="A frame number of kinematics.csv.")
 @click.option("-o", "--output", "output", type=click.Path(dir_okay=False), default=None,
-              help="The .glb or .ply file (default: OUT/MOVIE/frame_NNNNNN.glb).")
+              help="The .glb or .ply file (default: OUT/MOVIE/frame_NNNNNN.glb, "
+                   "frame_mNNNNNN.glb for a negative frame; files in OUT/MOVIE are deleted "
+                   "when hullrec process redoes the movie, e.g. with --overwrite).")
 @click.option("--hull", is_flag=True,
               help="Add the frame's voxels (cubes) from OUT/MOVIE/hull/ (hullrec process "
                    "--export-hull).")
@@ -722,6 +724,9 @@ def export_mesh(out_dir, frame, output, hull, units, schematic_body, body_length
     template, OUT/MOVIE/body_template.npz, lightly smoothed; for outputs made before that file
     existed it is measured again from the movie) at the frame's position and attitude, the
     wings as the fitted wing models at the frame's angles, and with --hull the frame's voxels.
+
+    The default file lies in OUT/MOVIE, which the next hullrec process of the movie
+    (--overwrite, or changed inputs) replaces as a whole: copy exports elsewhere, or give -o.
     """
     from .mesh import write_mesh
 

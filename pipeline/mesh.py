@@ -40,8 +40,8 @@ from .errors import InputError
 from .fitted import Pose, WingModel, frame_pose, frame_row, posed_wings, read_fitted_movie
 
 __all__ = ["MESH_FORMATS", "SMOOTHING_PASSES", "MeshResult", "fly_scene", "hull_mesh",
-           "posed_mesh", "read_hull", "schematic_body_mesh", "template_surface", "wing_mesh",
-           "write_mesh"]
+           "mesh_file_name", "posed_mesh", "read_hull", "schematic_body_mesh",
+           "template_surface", "wing_mesh", "write_mesh"]
 
 log = logging.getLogger(__name__)
 
@@ -330,6 +330,14 @@ def _ply_with_comments(data: bytes, comments: list[str]) -> bytes:
     return b"\n".join(header[:fmt + 1] + lines + header[fmt + 1:]) + data[head_end:]
 
 
+def mesh_file_name(frame: int, suffix: str = ".glb") -> str:
+    """The default file name of a frame's mesh: ``frame_NNNNNN.glb`` (six digits), and
+    ``frame_mNNNNNN.glb`` for a negative frame (``m`` for minus: frame −5 of a ``.cine``
+    triggered late is ``frame_m000005.glb``), so that names sort and never hold a ``-``."""
+    frame = int(frame)
+    return f"frame_{'m' if frame < 0 else ''}{abs(frame):06d}{suffix}"
+
+
 def write_mesh(out_dir: str | os.PathLike, frame: int, path: str | os.PathLike | None = None,
                *, hull: bool = False, units: str = "mm", schematic_body: bool = False,
                body_length_mm: float | None = None, movie: str | os.PathLike | None = None,
@@ -343,7 +351,9 @@ def write_mesh(out_dir: str | os.PathLike, frame: int, path: str | os.PathLike |
     frame : int
         A ``frame`` number of its ``kinematics.csv``.
     path : path-like, optional
-        The file (its suffix chooses the format); default ``OUT/MOVIE/frame_NNNNNN.glb``.
+        The file (its suffix chooses the format); default ``OUT/MOVIE/frame_NNNNNN.glb``
+        (:func:`mesh_file_name`; replaced with the rest of ``OUT/MOVIE`` when ``hullrec
+        process`` redoes the movie).
     hull : bool
         Add the frame's voxels from ``OUT/MOVIE/hull/``.
     units : {"mm", "m"}
@@ -372,7 +382,7 @@ def write_mesh(out_dir: str | os.PathLike, frame: int, path: str | os.PathLike |
         raise InputError("a body length applies to the schematic body only (--schematic-body)")
     fitted = read_fitted_movie(out_dir)
     out = fitted.path
-    dest = Path(path) if path is not None else out / f"frame_{frame:06d}.glb"
+    dest = Path(path) if path is not None else out / mesh_file_name(frame)
     if dest.suffix.lower() not in MESH_FORMATS:
         raise InputError(f"{dest}: unknown mesh format (use {' or '.join(MESH_FORMATS)})")
     if units not in UNITS:

@@ -185,6 +185,25 @@ def test_errors_name_the_file_and_the_problem(outputs, tmp_path):
     assert "body, left_wing, right_wing; mm" in r.output
 
 
+def test_default_names_of_negative_frames(outputs):
+    """Frames before a .cine's trigger: ``frame_mNNNNNN.glb`` (m for minus), never a
+    ``-`` in the name; ``--help`` says the name and that reprocessing deletes it."""
+    from pipeline.mesh import mesh_file_name
+
+    assert mesh_file_name(121) == "frame_000121.glb"
+    assert mesh_file_name(0) == "frame_000000.glb"
+    assert mesh_file_name(-5) == "frame_m000005.glb"
+    assert mesh_file_name(-5, ".ply") == "frame_m000005.ply"
+    out, table = outputs
+    table["frame"] = [-6, -5, -4]
+    table.to_csv(out / "kinematics.csv", index=False)
+    r = CliRunner().invoke(cli, ["export-mesh", str(out), "--frame", "-5"])
+    assert r.exit_code == 0, r.output
+    assert [p.name for p in out.glob("frame_*")] == ["frame_m000005.glb"]
+    r = CliRunner().invoke(cli, ["export-mesh", "--help"])
+    assert "frame_mNNNNNN.glb" in r.output and "--overwrite" in r.output
+
+
 def test_the_template_surface_is_closed_and_on_the_voxels():
     """The voxels' outer faces: closed, wound outward, exactly the voxels' volume, every
     vertex on the voxel solid's surface; smoothed, every vertex within half a voxel of it
