@@ -182,6 +182,10 @@ def test_a_cine_movie_triggered_by_the_pulse(tmp_path, caplog):
     for k in ("position_um", "body_pitch_deg", "body_yaw_deg", "body_roll_deg", "stroke_deg"):
         assert acc[k] <= ACCURACY_FLOORS[k], (k, acc[k])
     assert acc["reversed_fraction"] == 0.0
+    # the overlay opens the movie again cropped as recorded
+    r = CliRunner().invoke(cli, ["overlay", str(done), "--every", "4", "--worst", "2"])
+    assert r.exit_code == 0, r.output
+    assert "overlay.mp4 (10 frames)" in r.output
 
 
 def test_cameras_out_of_step_fail_clearly_unless_tolerated(tmp_path, caplog):
