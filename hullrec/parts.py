@@ -144,9 +144,11 @@ def _near(query: np.ndarray, ref: np.ndarray, shape, radius: int) -> np.ndarray:
     return hit
 
 
-def _largest_group(index: np.ndarray, min_share: float = 1.0) -> np.ndarray:
+def _largest_group(index: np.ndarray, min_share: float = 1.0,
+                   reach: np.ndarray | None = None) -> np.ndarray:
     """Mask of the largest 26-connected group of voxel indices, and of every other group
-    holding at least ``min_share`` of its voxels (1: the largest alone)."""
+    holding at least ``min_share`` of its voxels (1: the largest alone), or, given ``reach``
+    (per voxel, e.g. its distance from the body), reaching as far as the largest does."""
     if len(index) < 2:
         return np.ones(len(index), bool)
     lo = index.min(0)
@@ -161,6 +163,10 @@ def _largest_group(index: np.ndarray, min_share: float = 1.0) -> np.ndarray:
     sizes = np.bincount(lab)
     sizes[0] = 0
     keep = sizes >= min(min_share, 1.0) * sizes.max()
+    if reach is not None:
+        far = np.zeros(len(sizes))
+        np.maximum.at(far, lab, reach)
+        keep |= far >= far[np.argmax(sizes)]
     keep[np.argmax(sizes)] = True
     return keep[lab]
 
@@ -450,16 +456,18 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
                           WingPart.missing(len(wpts)), WingPart.missing(0))
 
     widx = hull.index[wing_sel]
+    dist = np.linalg.norm(d, axis=1)
 
     def split(normal):
         side = d @ normal
         out = []
         for sel in (side > 0, side <= 0):
             # the wing is one connected piece: its largest, with any other holding at least
-            # 30 % as many voxels (a wing cut in two by a view that sees it edge-on); a leg or
-            # a ghost of the carving apart from it, smaller, is left out
+            # 30 % as many voxels or reaching farther from the body (a wing cut in two by a
+            # view that sees it edge-on: the outer piece holds the tip); a leg apart from it,
+            # smaller and nearer the body, is left out
             sel = np.flatnonzero(sel)
-            sel = sel[_largest_group(widx[sel], min_share=0.3)]
+            sel = sel[_largest_group(widx[sel], min_share=0.3, reach=dist[sel])]
             out.append(_wing(wpts[sel], centroid, tip_fraction=tip_fraction,
                              min_count=min_wing_voxels, keep_points=keep_points,
                              hull_chord=hull_chord))

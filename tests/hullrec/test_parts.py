@@ -141,3 +141,28 @@ def test_a_wing_cut_by_an_image_border_still_fits(phi, eta, cam):
                      other=(other[0], other[0] + 2.5 * other[1]))
     assert _angle_deg(cut[0][0], c_vec) < 2.0 and cut[0][0] @ c_vec > 0
     assert cut[0][1] >= whole[0][1] - 0.05
+
+
+def test_a_wing_cut_in_two_keeps_its_tip_and_a_leg_is_left_out():
+    """A wing whose outer fifth is cut off from the rest (a gap in the carving) keeps that
+    piece, which holds its tip; a leg apart from the wing, nearer the body, is no wing."""
+    vox = 0.02
+    g = np.mgrid[-60:61, -80:81, -40:61].reshape(3, -1).T
+    x, y, z = (g * vox).T
+    body = (x / 1.0) ** 2 + (y / 0.35) ** 2 + (z / 0.35) ** 2 <= 1
+    wing = (np.abs(z - 0.3) <= 0.02) & (np.abs(y) >= 0.5) & (np.abs(y) <= 1.5) & \
+        (np.abs(x - 0.1) <= 0.25)
+    wing &= ~((y > 1.25) & (y < 1.31))           # the left wing's outer fifth apart
+    leg = (np.abs(x - 0.2) <= 0.03) & (np.abs(y + 0.45) <= 0.03) & (z < -0.4) & (z > -0.75)
+    keep = body | wing | leg
+    idx = g[keep] - g[keep].min(0)
+    hull = Hull(points=g[keep] * vox, index=idx.astype(np.int32), origin=np.zeros(3),
+                voxel_mm=vox, shape=tuple(int(v) for v in idx.max(0) + 1),
+                dark=body[keep], body=body[keep])
+    p = measure_parts(hull, axis=np.array([1.0, 0, 0]))
+    tips = sorted([p.a.tip, p.b.tip], key=lambda t: t[1])
+    np.testing.assert_allclose(np.abs([t[1] for t in tips]), [1.5, 1.5], atol=0.05)
+    for t in tips:  # the leg (below the body on the right) pulled no tip down
+        assert abs(t[2] - 0.3) < 0.05
+    right = p.a if p.a.tip[1] < 0 else p.b
+    assert right.count == int(np.sum(wing & (y < 0)))  # every wing voxel, no leg voxel
