@@ -216,6 +216,7 @@ def _snapshot(folder: Path) -> dict:
     return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
 
 
+@pytest.mark.slow
 def test_outputs_are_replaced_as_a_unit(experiment, first_run, tmp_path, monkeypatch):
     from pipeline.process import process_movie
 
@@ -252,6 +253,7 @@ def test_a_run_killed_mid_swap_keeps_the_old_set(experiment, first_run, tmp_path
     assert got[0].status == "skipped"  # the recovered set is complete and current
 
 
+@pytest.mark.slow
 def test_a_missing_report_is_redrawn(experiment, first_run, tmp_path):
     out = tmp_path / "out"
     shutil.copytree(first_run[1] / "fly1", out / "fly1")
