@@ -91,25 +91,37 @@ def test_elongation_tells_a_rod_from_a_ball(rng):
     assert elongation(rod) > 5
 
 
+VOX = 0.02
+
+
+def _voxel_body(y_half: int, z_low: int, span: float):
+    """Grid indices ``(N, 3)`` and coordinates (0.02 mm voxels), an ellipsoid body and two
+    flat wings reaching ``span`` mm from the midline."""
+    g = np.mgrid[-60:61, -y_half:y_half + 1, z_low:61].reshape(3, -1).T
+    x, y, z = (g * VOX).T
+    body = (x / 1.0) ** 2 + (y / 0.35) ** 2 + (z / 0.35) ** 2 <= 1
+    wing = (np.abs(z - 0.3) <= 0.02) & (np.abs(y) >= 0.5) & (np.abs(y) <= span) & \
+        (np.abs(x - 0.1) <= 0.25)
+    return g, (x, y, z), body, wing
+
+
+def _hull(g, keep, dark, body) -> Hull:
+    idx = g[keep] - g[keep].min(0)
+    return Hull(points=g[keep] * VOX, index=idx.astype(np.int32), origin=np.zeros(3),
+                voxel_mm=VOX, shape=tuple(int(v) for v in idx.max(0) + 1),
+                dark=dark[keep], body=body[keep])
+
+
 def _voxel_fly(pin_shape: str):
     """A voxel fly (0.02 mm grid): an ellipsoid body, two flat wings, and a dark piece off the
     body's back that is either a rod (a pin) or a ball (a head cut off at its neck)."""
-    vox = 0.02
-    g = np.mgrid[-60:61, -75:76, -20:61].reshape(3, -1).T
-    x, y, z = (g * vox).T
-    body = (x / 1.0) ** 2 + (y / 0.35) ** 2 + (z / 0.35) ** 2 <= 1
-    wing = (np.abs(z - 0.3) <= 0.02) & (np.abs(y) >= 0.5) & (np.abs(y) <= 1.4) & \
-        (np.abs(x - 0.1) <= 0.25)
+    g, (x, y, z), body, wing = _voxel_body(75, -20, 1.4)
     if pin_shape == "rod":
         extra = (x ** 2 + y ** 2 <= 0.05 ** 2) & (z >= 0.45) & (z <= 1.2)
     else:
         extra = x ** 2 + y ** 2 + (z - 0.62) ** 2 <= 0.16 ** 2
     keep = body | wing | extra
-    idx = g[keep]
-    idx = idx - idx.min(0)
-    return Hull(points=g[keep] * vox, index=idx.astype(np.int32), origin=np.zeros(3),
-                voxel_mm=vox, shape=tuple(int(v) for v in idx.max(0) + 1),
-                dark=(body | extra)[keep], body=body[keep])
+    return _hull(g, keep, body | extra, body)
 
 
 def test_only_a_rod_is_a_pin():
@@ -146,19 +158,11 @@ def test_a_wing_cut_by_an_image_border_still_fits(phi, eta, cam):
 def test_a_wing_cut_in_two_keeps_its_tip_and_a_leg_is_left_out():
     """A wing whose outer fifth is cut off from the rest (a gap in the carving) keeps that
     piece, which holds its tip; a leg apart from the wing, nearer the body, is no wing."""
-    vox = 0.02
-    g = np.mgrid[-60:61, -80:81, -40:61].reshape(3, -1).T
-    x, y, z = (g * vox).T
-    body = (x / 1.0) ** 2 + (y / 0.35) ** 2 + (z / 0.35) ** 2 <= 1
-    wing = (np.abs(z - 0.3) <= 0.02) & (np.abs(y) >= 0.5) & (np.abs(y) <= 1.5) & \
-        (np.abs(x - 0.1) <= 0.25)
+    g, (x, y, z), body, wing = _voxel_body(80, -40, 1.5)
     wing &= ~((y > 1.25) & (y < 1.31))           # the left wing's outer fifth apart
     leg = (np.abs(x - 0.2) <= 0.03) & (np.abs(y + 0.45) <= 0.03) & (z < -0.4) & (z > -0.75)
     keep = body | wing | leg
-    idx = g[keep] - g[keep].min(0)
-    hull = Hull(points=g[keep] * vox, index=idx.astype(np.int32), origin=np.zeros(3),
-                voxel_mm=vox, shape=tuple(int(v) for v in idx.max(0) + 1),
-                dark=body[keep], body=body[keep])
+    hull = _hull(g, keep, body, body)
     p = measure_parts(hull, axis=np.array([1.0, 0, 0]))
     tips = sorted([p.a.tip, p.b.tip], key=lambda t: t[1])
     np.testing.assert_allclose(np.abs([t[1] for t in tips]), [1.5, 1.5], atol=0.05)
