@@ -48,6 +48,16 @@ def front_stroke_per_beat(stroke_deg: np.ndarray, beats: np.ndarray) -> np.ndarr
     return out
 
 
+def _body_frames(m: pd.DataFrame, t: pd.DataFrame):
+    """Measured and true body frames ``(n, 3, 3)`` of two aligned tables, and the angle
+    (degrees, shape (n,)) of the rotation between them."""
+    angles = ["body_yaw_deg", "body_pitch_deg", "body_roll_deg"]
+    r_m = body_rotation(*np.radians(m[angles].to_numpy()).T)
+    r_t = body_rotation(*np.radians(t[angles].to_numpy()).T)
+    cos = (np.trace(np.swapaxes(r_m, -1, -2) @ r_t, axis1=-2, axis2=-1) - 1) / 2
+    return r_m, r_t, np.degrees(np.arccos(np.clip(cos, -1, 1)))
+
+
 def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
     """RMS errors of ``measured`` (a ``kinematics.csv`` table) against ``truth``.
 
@@ -75,12 +85,8 @@ def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
     for q in ("body_yaw_deg", "body_roll_deg"):
         out[q] = _rms(wrap_deg(m[q] - t[q])[defined])
     out["yaw_roll_frames"] = int(defined.sum())
-    r_m = body_rotation(*np.radians(m[["body_yaw_deg", "body_pitch_deg",
-                                       "body_roll_deg"]].to_numpy()).T)
-    r_t = body_rotation(*np.radians(t[["body_yaw_deg", "body_pitch_deg",
-                                       "body_roll_deg"]].to_numpy()).T)
-    cos = (np.trace(np.swapaxes(r_m, -1, -2) @ r_t, axis1=-2, axis2=-1) - 1) / 2
-    out["body_rotation_deg"] = _rms(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+    r_m, r_t, angle = _body_frames(m, t)
+    out["body_rotation_deg"] = _rms(angle)
     # head and tail swapped: the measured long axis points backwards
     along = np.einsum("ni,ni->n", r_m[:, :, 0], r_t[:, :, 0])
     seen = np.isfinite(along)
@@ -119,11 +125,7 @@ def large_errors(measured: pd.DataFrame, truth: pd.DataFrame, *, body_deg: float
     than ``wing_deg`` off (NaN where the body was not measured). Indexed by ``frame``."""
     m = measured.set_index("frame")
     t = truth.set_index("frame").reindex(m.index)
-    angles = ["body_yaw_deg", "body_pitch_deg", "body_roll_deg"]
-    r_m = body_rotation(*np.radians(m[angles].to_numpy()).T)
-    r_t = body_rotation(*np.radians(t[angles].to_numpy()).T)
-    cos = (np.trace(np.swapaxes(r_m, -1, -2) @ r_t, axis1=-2, axis2=-1) - 1) / 2
-    body = np.degrees(np.arccos(np.clip(cos, -1, 1)))
+    body = _body_frames(m, t)[2]
     wing = np.zeros(len(m))
     for side in ("left", "right"):
         for q in ("stroke", "deviation"):
