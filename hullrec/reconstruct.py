@@ -57,6 +57,7 @@ __all__ = [
     "locate_fly",
     "orient_axis",
     "orient_frames",
+    "sampled_wings",
     "wing_constrained",
     "wing_side",
 ]
@@ -593,9 +594,17 @@ def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray
     return h
 
 
-def _wing_items(samples: list) -> dict:
-    """Each side's sampled wings, read consistently (:func:`orient_frames`):
-    ``(centroid, body rotation, wing part, silhouettes)`` per frame."""
+def sampled_wings(samples: list) -> dict:
+    """Each side's sampled wings, read consistently (:func:`orient_frames`): a dict of
+    ``"left"``/``"right"`` to lists of ``(centroid, body rotation, wing part, silhouettes)``,
+    one per frame result of ``samples`` where that wing was found; what :func:`line_hinges`,
+    :func:`fit_hinges` and :func:`fit_planform` work on.
+
+    Raises
+    ------
+    segment.BackgroundError
+        A wing found in fewer than three frames.
+    """
     flips, _h, _agree = orient_frames([r.parts for r in samples])
     samples = [replace(r, parts=flip_parts(r.parts, *f)) for r, f in zip(samples, flips,
                                                                          strict=True)]
@@ -635,12 +644,12 @@ def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
     return total / len(items)
 
 
-def line_hinges(samples: list) -> dict:
+def line_hinges(wings: dict) -> dict:
     """Each wing's hinge (body coordinates, mm) as the point nearest to all its sampled span
-    lines (hull tip along the wing's axis, :func:`hullrec.track.fit_hinge`), the frames read
-    consistently (:func:`orient_frames`): the start of :func:`fit_hinges`."""
+    lines (hull tip along the wing's axis, :func:`hullrec.track.fit_hinge`; ``wings`` from
+    :func:`sampled_wings`): the start of :func:`fit_hinges`."""
     out = {}
-    for side, items in _wing_items(samples).items():
+    for side, items in wings.items():
         tips = np.array([rot.T @ (w.tip - c) for c, rot, w, _ in items])
         dirs = np.array([rot.T @ w.axis for c, rot, w, _ in items])
         h0 = fit_hinge(tips, dirs)
@@ -650,18 +659,17 @@ def line_hinges(samples: list) -> dict:
     return out
 
 
-def fit_hinges(recon: FrameReconstructor, samples: list, start: dict | None = None,
+def fit_hinges(recon: FrameReconstructor, wings: dict, start: dict | None = None,
                steps=(0.08, 0.04, 0.02)) -> dict:
-    """Wing hinges in body coordinates from sampled frame sets.
+    """Wing hinges in body coordinates from the sampled wings (:func:`sampled_wings`).
 
     From ``start`` (default :func:`line_hinges`), a coordinate search that maximises how well
     the wing model (of ``recon.wing_planform``), turned about the span from that hinge to the
     hull tip, fits the silhouettes (:func:`hullrec.wingfit.fit_chord`).
     """
-    per_side = _wing_items(samples)
-    start = start if start is not None else line_hinges(samples)
+    start = start if start is not None else line_hinges(wings)
     hinges = {}
-    for side, items in per_side.items():
+    for side, items in wings.items():
         def score(h, items=items):
             return _wing_score(recon, items, h, recon.wing_planform)
 
@@ -675,7 +683,7 @@ PLANFORM_BOUNDS = ((0.12, 0.5), (0.0, 0.5))
 PLANFORM_GRID = (np.arange(0.16, 0.45, 0.06), np.arange(0.05, 0.5, 0.1))
 
 
-def fit_planform(recon: FrameReconstructor, samples: list, hinges: dict, *,
+def fit_planform(recon: FrameReconstructor, wings: dict, hinges: dict, *,
                  start: tuple[float, float] | None = None,
                  steps=((0.02, 0.05),)) -> tuple[tuple[float, float], float]:
     """The wing planform that best explains the movie's silhouettes.
@@ -695,7 +703,6 @@ def fit_planform(recon: FrameReconstructor, samples: list, hinges: dict, *,
     score : float
         The mean fit (0..1) it reaches.
     """
-    per_side = _wing_items(samples)
     seen = {}
 
     def trial(pf, every=1):
@@ -704,7 +711,7 @@ def fit_planform(recon: FrameReconstructor, samples: list, hinges: dict, *,
         if (pf, every) not in seen:
             seen[pf, every] = float(np.mean([_wing_score(recon, items[::every], hinges[side],
                                                          pf)
-                                             for side, items in per_side.items()]))
+                                             for side, items in wings.items()]))
         return pf
 
     if start is None:  # the grid on every other sampled frame (its steps are coarse)
@@ -785,11 +792,12 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
     samples = [r for r in samples if r.status == "ok"]
     # the planform from the silhouettes (a coarse grid at the span lines' hinges), the hinges
     # with it, and the planform refined at those
-    start = line_hinges(samples)
-    planform, _ = fit_planform(recon, samples, start, steps=())
+    wings = sampled_wings(samples)
+    start = line_hinges(wings)
+    planform, _ = fit_planform(recon, wings, start, steps=())
     recon = replace(recon, planform=planform)
-    recon = replace(recon, hinges=fit_hinges(recon, samples, start=start))
-    planform, _ = fit_planform(recon, samples, recon.hinges, start=planform)
+    recon = replace(recon, hinges=fit_hinges(recon, wings, start=start))
+    planform, _ = fit_planform(recon, wings, recon.hinges, start=planform)
     return replace(recon, planform=planform)
 
 

@@ -48,14 +48,13 @@ def test_planform_search_finds_the_best_fit(monkeypatch):
         cr, f = planform
         return 1.0 - 10 * (cr - 0.23) ** 2 - 2 * (f - 0.13) ** 2
 
-    monkeypatch.setattr(rec, "_wing_items", lambda samples: {"left": list(range(8)),
-                                                             "right": list(range(8))})
+    wings = {"left": list(range(8)), "right": list(range(8))}
     monkeypatch.setattr(rec, "_wing_score", score)
-    (cr, f), best = rec.fit_planform(None, [], {"left": None, "right": None})
+    (cr, f), best = rec.fit_planform(None, wings, {"left": None, "right": None})
     assert {n for n, _ in calls} == {4, 8}  # the grid on every other frame, then all
     assert abs(cr - 0.23) <= 0.02 and abs(f - 0.13) <= 0.05
     assert best == pytest.approx(score(None, [], None, (cr, f)))
-    (cr2, f2), _ = rec.fit_planform(None, [], {"left": None, "right": None},
+    (cr2, f2), _ = rec.fit_planform(None, wings, {"left": None, "right": None},
                                     start=(0.4, 0.45), steps=((0.02, 0.05),))
     assert abs(cr2 - 0.23) <= 0.02 and abs(f2 - 0.13) <= 0.05
     assert all(0.0 <= pf[1] <= 0.5 for _, pf in calls)
