@@ -242,7 +242,7 @@ def fit_segmenter(frames: np.ndarray, background: np.ndarray, *, open_px: int,
     # down). The single wing is the lowest clear peak below the split: two wings over each
     # other make a darker one (in a side view it can be the larger).
     width = max(2 * noise, 0.02)
-    wing = _lowest_peak(fly[fly <= split], width) if np.any(fly <= split) else split
+    wing = _peaks(fly[fly <= split], width)[0] if np.any(fly <= split) else split
     body = _body_level(c[:: max(1, len(c) // 12)], fly, split, wing, width)
     return levels_segmenter(b, wing, body, noise=noise, floor=floor, open_px=open_px,
                             full_fraction=full_fraction,
@@ -304,14 +304,6 @@ def _peaks(values: np.ndarray, width: float, prominence: float = 0.25) -> list[f
             shift = float(np.clip(0.5 * (a - c) / denom, -0.5, 0.5)) if denom < 0 else 0.0
         out.append(float(edges[k] + width * (0.5 + shift)))
     return out
-
-
-def _lowest_peak(values: np.ndarray, width: float, lowest: bool = True,
-                 prominence: float = 0.25) -> float:
-    """The lowest (or, with ``lowest=False``, the highest) peak of a histogram of ``values``
-    (:func:`_peaks`)."""
-    peaks = _peaks(values, width, prominence)
-    return peaks[0] if lowest else peaks[-1]
 
 
 def _thickness(contrast: np.ndarray, level: float) -> float:
