@@ -22,6 +22,7 @@ from .parts import FrameParts, WingPart, measure_parts
 from .reconstruct import FrameReconstructor, FrameResult, fit_reconstructor
 from .segment import Segmenter, Silhouettes, estimate_background, fit_segmenter
 from .track import Kinematics
+from .wingfit import Planform
 
 __all__ = [
     "FrameParts",
@@ -30,6 +31,7 @@ __all__ = [
     "Hull",
     "Kinematics",
     "Morphology",
+    "Planform",
     "ReconstructionConfig",
     "Segmenter",
     "Silhouettes",

@@ -54,8 +54,10 @@ class ReconstructionConfig:
     leading_edge_fraction : float
         Share of the chord ahead of the span axis in that model: likewise a starting value.
     tip_extension : float
-        The model wing reaches this factor times the hinge-to-hull-tip distance: the hull's tip
-        (the mean of its farthest voxels) falls about 8 % short of the wing's end.
+        The model wing reaches this factor times the hinge-to-hull-tip distance (the hull's tip,
+        the mean of its farthest voxels, falls short of the wing's end): the starting value of
+        the movie's own, measured with the planform (``reconstruction.json``
+        ``wing_planform``).
     span_shift_mm : float
         The span's direction (hinge to tip) is refined on the silhouettes, the tip moving at
         most this far from the hull's (0: the hull's tip is kept).

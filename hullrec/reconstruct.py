@@ -40,7 +40,7 @@ from .segment import (
     segment,
 )
 from .track import fit_hinge
-from .wingfit import fit_chord, fit_wing
+from .wingfit import Planform, fit_chord, fit_wing
 
 __all__ = [
     "VIEWS",
@@ -222,9 +222,12 @@ class FrameReconstructor:
         movie's thin dark part is not in the fly's plane of symmetry (no pin: a leg).
     pin_check : dict, optional
         What decided ``use_pin`` (:func:`check_pin`).
-    planform : (float, float), optional
-        The movie's wing planform, ``(chord_ratio, leading_edge_fraction)``, measured by
-        :func:`fit_planform`; default the configuration's starting values.
+    planform : hullrec.wingfit.Planform, optional
+        The movie's wing planform, measured by :func:`fit_planform`; default the
+        configuration's starting values (an elliptical planform).
+    tip_extension : float, optional
+        The model wing reaches this factor times the hinge-to-hull-tip distance, measured with
+        the planform by :func:`fit_planform`; default ``config.tip_extension``.
     """
 
     projections: np.ndarray
@@ -235,14 +238,20 @@ class FrameReconstructor:
     hinges: dict | None = None
     use_pin: bool = True
     pin_check: dict | None = None
-    planform: tuple[float, float] | None = None
+    planform: Planform | None = None
+    tip_extension: float | None = None
 
     @property
-    def wing_planform(self) -> tuple[float, float]:
-        """``(chord_ratio, leading_edge_fraction)`` of the wing model in use."""
+    def wing_tip_extension(self) -> float:
+        """The model wing's span over the hinge-to-hull-tip distance, in use."""
+        return self.config.tip_extension if self.tip_extension is None else self.tip_extension
+
+    @property
+    def wing_planform(self) -> Planform:
+        """The planform of the wing model in use."""
         if self.planform is not None:
             return self.planform
-        return self.config.chord_ratio, self.config.leading_edge_fraction
+        return Planform(self.config.chord_ratio, self.config.leading_edge_fraction)
 
     def silhouettes(self, frames, centre) -> list[Silhouettes]:
         cfg = self.config
@@ -327,7 +336,7 @@ class FrameReconstructor:
         """Each camera's view of each wing (parts ``a``, ``b``): ``full``, ``cut`` or ``out``.
 
         The wing is taken as its model would be drawn from the hull: from the movie's hinge
-        to ``tip_extension`` × the hull's tip, the widest half-chord of the planform
+        to :attr:`wing_tip_extension` × the hull's tip, the widest half-chord of the planform
         (``chord_ratio`` × span × the larger of the shares ahead of and behind the span) to
         any side of that line. ``full``: all of that projects inside the image (pixel
         centres 0 … W − 1, 0 … H − 1); ``cut``: its root does (the hinge, with the same
@@ -343,9 +352,11 @@ class FrameReconstructor:
                 out.append(())
                 continue
             hinge = parts.centroid + rot @ self.hinges[side]
-            tip = hinge + self.config.tip_extension * (w.tip - hinge)
-            chord_ratio, lead = self.wing_planform
-            reach = chord_ratio * max(lead, 1 - lead) * float(np.linalg.norm(tip - hinge))
+            tip = hinge + self.wing_tip_extension * (w.tip - hinge)
+            plan = self.wing_planform
+            reach = (plan.chord_ratio * max(plan.leading_edge_fraction,
+                                            1 - plan.leading_edge_fraction)
+                     * float(np.linalg.norm(tip - hinge)))
             line = hinge + np.linspace(0.0, 1.0, 9)[:, None] * (tip - hinge)
             views = []
             for p, s in zip(self.projections, self.segmenters, strict=True):
@@ -412,10 +423,9 @@ class FrameReconstructor:
                 continue
             hinge, tip = ends[key]
             # the hull's tip (its farthest voxels, averaged) falls short of the wing's end
-            tip = hinge + self.config.tip_extension * (tip - hinge)
-            chord_ratio, lead = self.wing_planform
+            tip = hinge + self.wing_tip_extension * (tip - hinge)
             moved, found = fit_wing(self.projections, full, dark, hinge, tip,
-                                    chord_ratio=chord_ratio, leading_edge_fraction=lead,
+                                    planform=self.wing_planform,
                                     other=ends.get(other), n=2,
                                     max_shift_mm=self.config.span_shift_mm)
             if found:
@@ -628,18 +638,19 @@ def sampled_wings(samples: list) -> dict:
 
 
 def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
-                planform: tuple[float, float]) -> float:
+                planform: Planform, extension: float | None = None) -> float:
     """Mean silhouette fit of the model wing of ``planform`` from the body-fixed hinge ``h``
+    to ``extension`` (default :attr:`FrameReconstructor.wing_tip_extension`) × the hull's tip
     (as in :meth:`FrameReconstructor.fit_wings`, rotation fitted per frame)."""
     cfg = recon.config
+    ext = recon.wing_tip_extension if extension is None else extension
     total = 0.0
     for c, rot, w, sil in items:
         hinge = c + rot @ h
-        tip = hinge + cfg.tip_extension * (w.tip - hinge)
+        tip = hinge + ext * (w.tip - hinge)
         _, sc = fit_chord(recon.projections, [s.full for s in sil], [s.dark for s in sil],
-                          hinge, tip, chord_ratio=planform[0],
-                          leading_edge_fraction=planform[1],
-                          coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)
+                          hinge, tip, planform=planform, coarse_deg=cfg.hinge_sweep_deg,
+                          fine_deg=3.0)
         total += sc
     return total / len(items)
 
@@ -677,29 +688,36 @@ def fit_hinges(recon: FrameReconstructor, wings: dict, start: dict | None = None
     return hinges
 
 
-#: Bounds of the measured planform: chord ratio (maximum chord / span) and leading-edge share.
-PLANFORM_BOUNDS = ((0.12, 0.5), (0.0, 0.5))
-#: The coarse grid of :func:`fit_planform` (within the bounds).
+#: Bounds of the measured wing shape: the planform's (:class:`hullrec.wingfit.Planform`) chord
+#: ratio (widest chord / span), leading-edge share, base and tip exponents, and the tip
+#: extension (the model's span over the hinge-to-hull-tip distance).
+PLANFORM_BOUNDS = ((0.12, 0.5), (0.0, 0.5), (0.2, 1.5), (0.2, 1.5), (1.0, 1.35))
+#: The coarse grid of :func:`fit_planform` (chord ratio and leading-edge share of an
+#: elliptical planform, within the bounds).
 PLANFORM_GRID = (np.arange(0.16, 0.45, 0.06), np.arange(0.05, 0.5, 0.1))
 
 
 def fit_planform(recon: FrameReconstructor, wings: dict, hinges: dict, *,
-                 start: tuple[float, float] | None = None,
-                 steps=((0.02, 0.05),)) -> tuple[tuple[float, float], float]:
-    """The wing planform that best explains the movie's silhouettes.
+                 start: tuple[Planform, float] | None = None,
+                 steps=((0.02, 0.05, 0.15, 0.15, 0.03),)) -> tuple[Planform, float, float]:
+    """The wing planform, and how far the wing reaches beyond the hull's tip, that best
+    explain the movie's silhouettes.
 
-    The wing model's two shape numbers, the chord ratio (maximum chord over span) and the
-    share of the chord ahead of the hinge-to-tip line, are chosen for the best mean fit of
-    both wings, each turned per frame about its span from its hinge: without ``start``, the
-    best of the grid :data:`PLANFORM_GRID`, then (and from ``start``) a coordinate search by
-    ``steps`` within :data:`PLANFORM_BOUNDS`. A share ``f`` and ``1 - f`` describe the same
-    wing turned over, so the share is kept ≤ 0.5 (the leading edge is the edge nearer the
-    hinge-to-tip line).
+    The wing model's five shape numbers (:class:`hullrec.wingfit.Planform`: the chord ratio,
+    the share of the chord ahead of the hinge-to-tip line, the exponents of its taper to the
+    root and to the tip; and the tip extension, its span over the hinge-to-hull-tip distance:
+    a hull's tip falls short of the wing's end, the more so the more pointed the tip) are
+    chosen for the best mean fit of both wings, each turned per frame about its span from its
+    hinge: without ``start``, the best elliptical planform of the grid
+    :data:`PLANFORM_GRID` (at ``recon``'s tip extension), then (and from ``start``, a
+    planform and an extension) a coordinate search by ``steps`` (one step per number) within
+    :data:`PLANFORM_BOUNDS`. A share ``f`` and ``1 - f`` describe the same wing turned over,
+    so the share is kept ≤ 0.5 (the leading edge is the edge nearer the hinge-to-tip line).
 
     Returns
     -------
-    planform : (float, float)
-        ``(chord_ratio, leading_edge_fraction)``.
+    planform : hullrec.wingfit.Planform
+    tip_extension : float
     score : float
         The mean fit (0..1) it reaches.
     """
@@ -710,19 +728,24 @@ def fit_planform(recon: FrameReconstructor, wings: dict, hinges: dict, *,
                                                                    strict=True))
         if (pf, every) not in seen:
             seen[pf, every] = float(np.mean([_wing_score(recon, items[::every], hinges[side],
-                                                         pf)
+                                                         Planform(*pf[:4]), pf[4])
                                              for side, items in wings.items()]))
         return pf
 
     if start is None:  # the grid on every other sampled frame (its steps are coarse)
-        start = max((trial((cr, f), 2) for cr in PLANFORM_GRID[0] for f in PLANFORM_GRID[1]),
-                    key=lambda pf: seen[pf, 2])
-    best = trial(start)
+        ext = recon.wing_tip_extension
+        best = max((trial((cr, f, 0.5, 0.5, ext), 2) for cr in PLANFORM_GRID[0]
+                    for f in PLANFORM_GRID[1]), key=lambda pf: seen[pf, 2])
+    else:
+        plan, ext = start
+        best = (plan.chord_ratio, plan.leading_edge_fraction, plan.base_exponent,
+                plan.tip_exponent, ext)
+    best = trial(best)
     for step in steps:
         moved = True
         while moved:
             moved = False
-            for k in (0, 1):
+            for k in range(len(best)):
                 for sgn in (1, -1):
                     pf = list(best)
                     pf[k] += sgn * step[k]
@@ -730,7 +753,7 @@ def fit_planform(recon: FrameReconstructor, wings: dict, hinges: dict, *,
                     if seen[pf, 1] > seen[best, 1] + 1e-4:
                         best, moved = pf, True
                         break
-    return best, seen[best, 1]
+    return Planform(*best[:4]), best[4], seen[best, 1]
 
 
 def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.ndarray]],
@@ -794,11 +817,11 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
     # with it, and the planform refined at those
     wings = sampled_wings(samples)
     start = line_hinges(wings)
-    planform, _ = fit_planform(recon, wings, start, steps=())
-    recon = replace(recon, planform=planform)
+    planform, ext, _ = fit_planform(recon, wings, start, steps=())
+    recon = replace(recon, planform=planform, tip_extension=ext)
     recon = replace(recon, hinges=fit_hinges(recon, wings, start=start))
-    planform, _ = fit_planform(recon, wings, recon.hinges, start=planform)
-    return replace(recon, planform=planform)
+    planform, ext, _ = fit_planform(recon, wings, recon.hinges, start=(planform, ext))
+    return replace(recon, planform=planform, tip_extension=ext)
 
 
 def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,

@@ -8,7 +8,7 @@ of the fly, which is projected into every camera and compared with that camera's
   of sampled frames carried into body coordinates by the final kinematics and kept where at
   least half of the samples agree (:func:`body_template`);
 - **wings**: the reconstruction's wing model (a flat planform of the movie's measured chord
-  ratio × span, with its measured share of the chord ahead of the span axis,
+  ratio × span, taper and share of the chord ahead of the span axis,
   :attr:`hullrec.reconstruct.FrameReconstructor.wing_planform`) from each hinge along the
   fitted span and chord, at the movie's median span.
 
@@ -32,6 +32,7 @@ import numpy as np
 
 from .angles import body_rotation, stroke_plane_rotation, wing_vectors
 from .carve import pixels_per_mm
+from .wingfit import Planform
 
 __all__ = ["SUSPECT_SCORE", "FlyView", "body_template", "check_movie", "compared_masks",
            "frame_agreement", "model_masks", "wing_outlines"]
@@ -104,24 +105,13 @@ def body_template(points: Sequence[np.ndarray], centroids: np.ndarray, rotations
     return uniq[count >= agree * len(keys)] * voxel_mm
 
 
-def _planform(length: float, chord_ratio: float, leading_edge_fraction: float,
-              n: int = 24) -> np.ndarray:
-    """Outline ``(2n, 2)`` of the wing model in (along span, toward the leading edge), mm."""
-    r = length * (1 - np.cos(np.linspace(0, np.pi, n))) / 2
-    c = chord_ratio * length * np.sqrt(np.clip(1 - (2 * r / length - 1) ** 2, 0, None))
-    lead = np.column_stack([r, leading_edge_fraction * c])
-    trail = np.column_stack([r, -(1 - leading_edge_fraction) * c])[::-1]
-    return np.concatenate([lead, trail])
-
-
 def wing_outlines(*, position: np.ndarray, rotation: np.ndarray, wings: dict, hinges: dict,
-                  spans: dict, beta: float, chord_ratio: float,
-                  leading_edge_fraction: float, n: int = 24) -> dict[str, np.ndarray]:
+                  spans: dict, beta: float, planform: Planform,
+                  n: int = 24) -> dict[str, np.ndarray]:
     """Outlines of the posed wing models, lab frame.
 
-    Each wing is the reconstruction's model planform (``chord_ratio`` × span at its widest,
-    ``leading_edge_fraction`` of the local chord ahead of the span axis) from its hinge along
-    the span ``s`` and chord ``c`` of :func:`hullrec.angles.wing_vectors`.
+    Each wing is the reconstruction's model planform (:class:`hullrec.wingfit.Planform`)
+    from its hinge along the span ``s`` and chord ``c`` of :func:`hullrec.angles.wing_vectors`.
 
     Parameters
     ----------
@@ -138,7 +128,7 @@ def wing_outlines(*, position: np.ndarray, rotation: np.ndarray, wings: dict, hi
         Hinge-to-tip length of each wing model (mm).
     beta : float
         Stroke-plane angle (radians).
-    chord_ratio, leading_edge_fraction : float
+    planform : hullrec.wingfit.Planform
         The wing model.
     n : int
         Points along each edge.
@@ -157,15 +147,15 @@ def wing_outlines(*, position: np.ndarray, rotation: np.ndarray, wings: dict, hi
             continue
         s, c = wing_vectors(phi, theta, eta, r_sp, side)
         hinge = position + rotation @ np.asarray(hinges[side], float)
-        plan = _planform(length, chord_ratio, leading_edge_fraction, n)
+        plan = planform.outline(length, n)
         out[side] = hinge + plan[:, :1] * s + plan[:, 1:] * c
     return out
 
 
 def model_masks(projections: np.ndarray, rois, *, position: np.ndarray,
                 rotation: np.ndarray, template: np.ndarray, voxel_mm: float,
-                wings: dict, hinges: dict, spans: dict, beta: float, chord_ratio: float,
-                leading_edge_fraction: float) -> list[np.ndarray]:
+                wings: dict, hinges: dict, spans: dict, beta: float,
+                planform: Planform) -> list[np.ndarray]:
     """Masks of the posed model in each camera's window.
 
     Parameters
@@ -188,7 +178,7 @@ def model_masks(projections: np.ndarray, rois, *, position: np.ndarray,
         Hinge-to-tip length of each wing model (mm).
     beta : float
         Stroke-plane angle (radians).
-    chord_ratio, leading_edge_fraction : float
+    planform : hullrec.wingfit.Planform
         The wing model.
 
     Returns
@@ -198,8 +188,7 @@ def model_masks(projections: np.ndarray, rois, *, position: np.ndarray,
     body = position + template @ rotation.T
     outlines = list(wing_outlines(position=position, rotation=rotation, wings=wings,
                                   hinges=hinges, spans=spans, beta=beta,
-                                  chord_ratio=chord_ratio,
-                                  leading_edge_fraction=leading_edge_fraction).values())
+                                  planform=planform).values())
     out = []
     for p, (r0, r1, c0, c1) in zip(projections, rois, strict=True):
         m = np.zeros((r1 - r0, c1 - c0), np.uint8)
@@ -311,7 +300,7 @@ def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = 
     n = len(kin.pitch)
     out = np.full((n, len(recon.projections)), np.nan)
     rot = body_rotation(kin.yaw, kin.pitch, kin.roll)
-    spans = {side: cfg.tip_extension * kin.span_mm[side] for side in ("left", "right")}
+    spans = {side: recon.wing_tip_extension * kin.span_mm[side] for side in ("left", "right")}
     frames = range(n) if progress is None else progress(range(n))
     for i in frames:
         if not (np.isfinite(kin.position[i]).all() and np.isfinite(rot[i]).all()):
@@ -325,8 +314,7 @@ def check_movie(recon, read, kinematics, template: np.ndarray, *, beta: float = 
                             wings={side: tuple(a[i] for a in kin.wings[side])
                                    for side in ("left", "right")},
                             hinges=kin.hinges, spans=spans, beta=beta,
-                            chord_ratio=recon.wing_planform[0],
-                            leading_edge_fraction=recon.wing_planform[1])
+                            planform=recon.wing_planform)
         out[i] = frame_agreement(sil, masks)
         if views is not None:
             out[i, ~np.asarray(views[i], bool)] = np.nan

@@ -3,10 +3,10 @@
 A voxel hull of a thin wing is puffed up in thickness (most where no camera sees the wing
 edge-on), so its shape says little about the wing's rotation about the span. The silhouettes
 say much more: a wing nearly edge-on to a camera is a thin line there, face-on a wide ellipse.
-Here the wing is a flat planform from root to tip that turns about its span: at each point
-of the span its chord (an ellipse's, ``chord_ratio`` × length at most, as a Drosophila wing)
-lies ``leading_edge_fraction`` ahead of the span axis and the rest behind, i.e. two half
-ellipses of unequal width joined along the span (:class:`hullrec.morphology.Morphology`).
+Here the wing is a flat planform from root to tip that turns about its span
+(:class:`Planform`): at each point of the span its chord (``chord_ratio`` × length at the
+widest, tapering to the root and the tip by the planform's two exponents, an ellipse when
+both are 0.5) lies ``leading_edge_fraction`` ahead of the span axis and the rest behind.
 Each candidate rotation is projected into every camera (locally affine) and scored by how well
 it matches the silhouette:
 
@@ -29,10 +29,65 @@ its span axis, so leading and trailing edge differ) is refined around its best.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["fit_chord", "fit_chords", "fit_wing"]
+__all__ = ["Planform", "fit_chord", "fit_chords", "fit_wing"]
+
+
+@dataclass(frozen=True)
+class Planform:
+    """The wing model's planform, in units of its span (hinge to tip).
+
+    The local chord at the span fraction ``u`` (0 at the hinge, 1 at the tip) is
+    ``chord_ratio · u^a (1 - u)^b / max(u^a (1 - u)^b)``, ``a`` = ``base_exponent``,
+    ``b`` = ``tip_exponent`` (a beta-function profile, as used for insect wing planforms; 0.5
+    and 0.5 is an ellipse, a larger ``b`` a more pointed tip, a larger ``a`` a narrower base),
+    and ``leading_edge_fraction`` of it lies ahead of the span axis (the hinge-to-tip line),
+    the rest behind.
+
+    Attributes
+    ----------
+    chord_ratio : float
+        Widest chord over span.
+    leading_edge_fraction : float
+        Share of the local chord ahead of the span axis, 0..1.
+    base_exponent, tip_exponent : float
+        Exponents ``a`` and ``b`` of the profile (> 0).
+    """
+
+    chord_ratio: float = 0.28
+    leading_edge_fraction: float = 0.4
+    base_exponent: float = 0.5
+    tip_exponent: float = 0.5
+
+    def profile(self, u) -> np.ndarray:
+        """Local chord over the widest chord (0..1) at span fractions ``u`` (any shape)."""
+        u = np.clip(np.asarray(u, dtype=float), 0.0, 1.0)
+        a, b = self.base_exponent, self.tip_exponent
+        peak = (a / (a + b)) ** a * (b / (a + b)) ** b
+        return u**a * (1 - u) ** b / peak
+
+    def outline(self, length: float, n: int = 24) -> np.ndarray:
+        """Closed outline ``(r, w)`` in mm for a span ``length``: ``r`` from the hinge along
+        the span, ``w`` towards the leading edge; leading edge out, trailing edge back,
+        shape (2 n, 2)."""
+        r = length * (1 - np.cos(np.linspace(0.0, np.pi, n))) / 2
+        c = self.chord_ratio * length * self.profile(r / length)
+        lead = np.column_stack([r, self.leading_edge_fraction * c])
+        trail = np.column_stack([r, -(1 - self.leading_edge_fraction) * c])[::-1]
+        return np.vstack([lead, trail])
+
+    def to_dict(self) -> dict:
+        """Rounded values for ``reconstruction.json``."""
+        return {k: round(float(getattr(self, k)), 4) for k in
+                ("chord_ratio", "leading_edge_fraction", "base_exponent", "tip_exponent")}
+
+
+def _profile_table(planform: Planform, n: int = 512) -> np.ndarray:
+    """:meth:`Planform.profile` on ``n + 1`` even span fractions (a lookup table)."""
+    return planform.profile(np.linspace(0.0, 1.0, n + 1))
 
 
 def _disk(k: int) -> np.ndarray:
@@ -61,8 +116,8 @@ def _segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return np.linalg.norm(pts - a - t[:, None] * d, axis=1)
 
 
-def _scorer(projections, full, dark, root, tip, *, chord_ratio, leading_edge_fraction, other,
-            samples, max_pixels, pad_mm=0.0):
+def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max_pixels,
+            pad_mm=0.0):
     """How well wing poses fit the silhouettes, as a function ``score(spans, chords)``.
 
     A pose is a span direction from ``root`` (the length is ``|tip - root|``) and a chord
@@ -80,7 +135,7 @@ def _scorer(projections, full, dark, root, tip, *, chord_ratio, leading_edge_fra
     u1 /= np.linalg.norm(u1)
     u2 = np.cross(s, u1)
     centre = 0.5 * (root + tip)
-    a, b = 0.5 * length, 0.5 * chord_ratio * length
+    a, b = 0.5 * length, 0.5 * planform.chord_ratio * length
     views = []
     for p, f, d in zip(projections, full, dark, strict=True):
         m, j = _jacobian(p, centre)
@@ -115,11 +170,22 @@ def _scorer(projections, full, dark, root, tip, *, chord_ratio, leading_edge_fra
         views.append((value, np.array([c0 - 1.0, r0 - 1.0]), m, j, pts))
     if not views:
         return None
-    disk = _disk(samples)
     # planform coordinates: along the span in [-1, 1] (x a), across it ahead of the axis up
-    # to 2 f (x b = half the maximum chord) and behind it down to -2 (1 - f)
-    ahead, behind = 2 * leading_edge_fraction, 2 * (1 - leading_edge_fraction)
-    disk = np.column_stack([disk[:, 0], np.where(disk[:, 1] > 0, ahead, behind) * disk[:, 1]])
+    # to 2 f g (x b = half the maximum chord; g the profile) and behind it down to -2 (1 - f) g;
+    # the sample points: the unit disk, squeezed across to the profile
+    table = _profile_table(planform)
+    last = len(table) - 1
+
+    def profile(x):  # g at span coordinates x in [-1, 1] (0 outside)
+        i = np.rint((x + 1) * (0.5 * last)).astype(int)
+        return np.where((i >= 0) & (i <= last), table[np.clip(i, 0, last)], 0.0)
+
+    lead = planform.leading_edge_fraction
+    ahead, behind = 2 * lead, 2 * (1 - lead)
+    disk = _disk(samples)
+    round_ = np.sqrt(np.clip(1 - disk[:, 0] ** 2, 1e-6, None))
+    across = disk[:, 1] * profile(disk[:, 0]) / round_
+    disk = np.column_stack([disk[:, 0], np.where(across > 0, ahead, behind) * across])
 
     def score(spans: np.ndarray, chords: np.ndarray) -> np.ndarray:
         total = np.zeros(len(chords))
@@ -149,7 +215,7 @@ def _scorer(projections, full, dark, root, tip, *, chord_ratio, leading_edge_fra
                 x = (ax2[:, 1:] * px - ax2[:, :1] * py) / det
                 y = (ax1[:, :1] * py - ax1[:, 1:] * px) / det
                 y = y / np.where(y > 0, ahead, behind)
-                rec = np.mean(x**2 + y**2 <= 1.0, axis=1)
+                rec = np.mean(np.abs(y) <= profile(x), axis=1)
                 total += weight * 2 * prec * rec / np.maximum(prec + rec, 1e-9)
             else:
                 total += weight * prec
@@ -252,8 +318,8 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
 
 
 def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
-             root: np.ndarray, tip: np.ndarray, *, chord_ratio: float = 0.28,
-             leading_edge_fraction: float = 0.4, other=None, n: int = 2,
+             root: np.ndarray, tip: np.ndarray, *, planform: Planform = Planform(),
+             other=None, n: int = 2,
              coarse_deg: float = 10.0, fine_deg: float = 2.0,
              min_separation_deg: float = 20.0, samples: int = 128, max_pixels: int = 800,
              max_shift_mm: float = 0.2,
@@ -279,11 +345,9 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
         Fly and body silhouettes (nonzero inside), one per camera.
     root, tip : numpy.ndarray, shape (3,)
         Ends of the wing along its span (mm, lab frame): hinge and a first tip (the hull's).
-    chord_ratio : float
-        Maximum chord over span of the model planform.
-    leading_edge_fraction : float
-        Share of the local chord ahead of the span axis, which makes the fit tell leading from
-        trailing edge.
+    planform : Planform
+        The model wing's shape (its share ahead of the span axis makes the fit tell leading
+        from trailing edge).
     other : (root, tip) of the other wing, optional
         Silhouette pixels nearer (by more than half a chord) to the other wing's span, in the
         image, are not this wing's.
@@ -311,8 +375,7 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
         returned span; ``score``: mean F1 over cameras, each weighted by the share of the
         candidate it sees clear of the body (0..1). Empty if nothing to fit.
     """
-    found = _scorer(projections, full, dark, root, tip, chord_ratio=chord_ratio,
-                    leading_edge_fraction=leading_edge_fraction, other=other,
+    found = _scorer(projections, full, dark, root, tip, planform=planform, other=other,
                     samples=samples, max_pixels=max_pixels,
                     pad_mm=max_shift_mm)
     if found is None:

@@ -3,11 +3,13 @@
 in 3D (:mod:`pipeline.mesh`).
 
 The wing model is the one the reconstruction fitted and the self-check projects
-(:func:`hullrec.selfcheck.wing_outlines`): a flat planform of ``chord_ratio`` × span at its
-widest, ``leading_edge_fraction`` of the local chord ahead of the span axis (the planform
-measured from the movie, ``reconstruction.json`` ``wing_planform``; the settings' values for
-outputs made before it was recorded), from each hinge
-(``hinges_body_mm``) to ``tip_extension`` × the wing's median span (``wing_span_mm``), turned
+(:func:`hullrec.selfcheck.wing_outlines`): a flat planform (:class:`hullrec.wingfit.Planform`:
+``chord_ratio`` × span at its widest, tapering to root and tip by its two exponents,
+``leading_edge_fraction`` of the local chord ahead of the span axis) as measured from the movie
+(``reconstruction.json`` ``wing_planform``; the settings' values and an ellipse for outputs
+made before it was recorded), from each hinge
+(``hinges_body_mm``) to the measured tip extension (``wing_planform`` ``tip_extension``; the
+settings' for older outputs) × the wing's median span (``wing_span_mm``), turned
 by the frame's stroke, deviation and wing pitch about the stroke plane at 45° to the body axis.
 Everything is in the gravity-aligned lab frame of the calibration, in millimetres.
 
@@ -33,6 +35,7 @@ import pandas as pd
 from hullrec.angles import body_rotation
 from hullrec.config import ReconstructionConfig
 from hullrec.selfcheck import wing_outlines
+from hullrec.wingfit import Planform
 
 from .analysis.files import read_csv
 from .errors import InputError
@@ -61,15 +64,18 @@ class WingModel:
         Hinges in body coordinates from the body centroid (mm).
     spans : dict of str to float
         Hinge-to-tip length of each wing model (mm): ``tip_extension`` × median span.
-    chord_ratio, leading_edge_fraction : float
+    planform : hullrec.wingfit.Planform
+        The wing planform measured from the movie.
+    tip_extension : float, optional
+        The model's span over the hull's (measured with the planform; None: the settings').
     beta : float
         Stroke-plane angle (radians).
     """
 
     hinges: dict
     spans: dict
-    chord_ratio: float
-    leading_edge_fraction: float
+    planform: Planform
+    tip_extension: float | None = None
     beta: float = STROKE_PLANE
 
 
@@ -178,11 +184,16 @@ def read_fitted_movie(out_dir: str | os.PathLike) -> FittedMovie:
         cfg = ReconstructionConfig(**{k: v for k, v in dict(info["settings"]).items()
                                       if k in known})
         hinges = {s: np.asarray(info["hinges_body_mm"][s], float).reshape(3) for s in SIDES}
-        spans = {s: cfg.tip_extension * float(info["wing_span_mm"][s]) for s in SIDES}
         # the planform measured from the movie (outputs made before it: the settings')
         plan = info.get("wing_planform") or {}
-        chord = float(plan.get("chord_ratio", cfg.chord_ratio))
-        lead = float(plan.get("leading_edge_fraction", cfg.leading_edge_fraction))
+        ext = float(plan.get("tip_extension", cfg.tip_extension))
+        spans = {s: ext * float(info["wing_span_mm"][s]) for s in SIDES}
+        planform = Planform(
+            chord_ratio=float(plan.get("chord_ratio", cfg.chord_ratio)),
+            leading_edge_fraction=float(plan.get("leading_edge_fraction",
+                                                 cfg.leading_edge_fraction)),
+            base_exponent=float(plan.get("base_exponent", 0.5)),
+            tip_exponent=float(plan.get("tip_exponent", 0.5)))
     except (TypeError, ValueError, KeyError, AttributeError) as exc:
         raise InputError(f"{rj}: bad settings, hinges, spans or wing planform ({exc})") from None
     table = read_csv(out / "kinematics.csv")
@@ -191,8 +202,7 @@ def read_fitted_movie(out_dir: str | os.PathLike) -> FittedMovie:
         raise InputError(f"{out / 'kinematics.csv'}: no column {', '.join(absent)}")
     if len(table) == 0:
         raise InputError(f"{out / 'kinematics.csv'}: no rows")
-    model = WingModel(hinges=hinges, spans=spans, chord_ratio=chord,
-                      leading_edge_fraction=lead)
+    model = WingModel(hinges=hinges, spans=spans, planform=planform, tip_extension=ext)
     return FittedMovie(path=out, table=table, info=info, config=cfg, model=model)
 
 
@@ -236,8 +246,7 @@ def posed_wings(pose: Pose, model: WingModel, n: int = 24) -> dict[str, np.ndarr
         return {}
     return wing_outlines(position=pose.position, rotation=pose.rotation, wings=pose.wings,
                          hinges=model.hinges, spans=model.spans, beta=model.beta,
-                         chord_ratio=model.chord_ratio,
-                         leading_edge_fraction=model.leading_edge_fraction, n=n)
+                         planform=model.planform, n=n)
 
 
 def write_body_template(path: str | os.PathLike, template: BodyTemplate) -> None:

@@ -575,8 +575,7 @@ def write_overlay(out_dir: str | os.PathLike, *, movie: str | os.PathLike | None
                                 voxel_mm=body.voxel_mm, wings=pose.wings,
                                 hinges=fitted.model.hinges, spans=spans,
                                 beta=fitted.model.beta,
-                                chord_ratio=fitted.model.chord_ratio,
-                                leading_edge_fraction=fitted.model.leading_edge_fraction)
+                                planform=fitted.model.planform)
             views = []
             for c, name in enumerate(names):
                 s, m = compared_masks(sil[c], masks[c])

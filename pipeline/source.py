@@ -223,8 +223,8 @@ def source_reconstructor(fitted: FittedMovie, src: Movie) -> FrameReconstructor:
     return FrameReconstructor(projections=projection_matrices(level.dlt), R_up=r_up,
                               segmenters=segs, config=cfg, names=names,
                               use_pin=bool(pin.get("used", True)),
-                              planform=(fitted.model.chord_ratio,
-                                        fitted.model.leading_edge_fraction))
+                              planform=fitted.model.planform,
+                              tip_extension=fitted.model.tip_extension)
 
 
 def measure_body_template(src: Movie, recon: FrameReconstructor,

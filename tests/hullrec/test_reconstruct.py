@@ -37,27 +37,41 @@ def test_hinge_search_keeps_its_point_when_the_quadratic_is_no_peak():
 
 def test_planform_search_finds_the_best_fit(monkeypatch):
     """fit_planform: the coarse grid, then the local search, reach the best-fitting planform
-    of a known score surface (peak at chord ratio 0.23, leading-edge share 0.13), both wings
-    counted, within the search's last steps; the share stays ≤ 0.5."""
+    of a known score surface (peak at chord ratio 0.23, leading-edge share 0.13, base
+    exponent 0.8, tip exponent 0.35, tip extension 1.17), both wings counted, within the
+    search's last steps; the share stays ≤ 0.5 and the exponents within their bounds."""
     import hullrec.reconstruct as rec
+    from hullrec.wingfit import Planform
 
     calls = []
+    peak = np.array([0.23, 0.13, 0.8, 0.35, 1.17])
 
-    def score(recon, items, h, planform):
-        calls.append((len(items), planform))
-        cr, f = planform
-        return 1.0 - 10 * (cr - 0.23) ** 2 - 2 * (f - 0.13) ** 2
+    def score(recon, items, h, planform, extension):
+        calls.append((len(items), planform, extension))
+        v = np.array([planform.chord_ratio, planform.leading_edge_fraction,
+                      planform.base_exponent, planform.tip_exponent, extension])
+        return 1.0 - float(np.sum([10, 2, 0.5, 0.5, 5] * (v - peak) ** 2))
+
+    class Recon:  # what the search reads of the reconstructor
+        wing_tip_extension = 1.08
 
     wings = {"left": list(range(8)), "right": list(range(8))}
     monkeypatch.setattr(rec, "_wing_score", score)
-    (cr, f), best = rec.fit_planform(None, wings, {"left": None, "right": None})
-    assert {n for n, _ in calls} == {4, 8}  # the grid on every other frame, then all
-    assert abs(cr - 0.23) <= 0.02 and abs(f - 0.13) <= 0.05
-    assert best == pytest.approx(score(None, [], None, (cr, f)))
-    (cr2, f2), _ = rec.fit_planform(None, wings, {"left": None, "right": None},
-                                    start=(0.4, 0.45), steps=((0.02, 0.05),))
-    assert abs(cr2 - 0.23) <= 0.02 and abs(f2 - 0.13) <= 0.05
-    assert all(0.0 <= pf[1] <= 0.5 for _, pf in calls)
+    hinges = {"left": None, "right": None}
+    grid, ext, _ = rec.fit_planform(Recon(), wings, hinges, steps=())
+    assert {n for n, _, _ in calls} == {4, 8}  # the grid on every other frame, then all
+    assert (grid.base_exponent, grid.tip_exponent, ext) == (0.5, 0.5, 1.08)  # ellipses
+    found, ext, best = rec.fit_planform(Recon(), wings, hinges, start=(grid, ext))
+    got = np.array([found.chord_ratio, found.leading_edge_fraction, found.base_exponent,
+                    found.tip_exponent, ext])
+    assert np.all(np.abs(got - peak) <= [0.02, 0.05, 0.15, 0.15, 0.03])
+    assert best == pytest.approx(score(None, [], None, found, ext))
+    again, ext2, _ = rec.fit_planform(Recon(), wings, hinges,
+                                      start=(Planform(0.4, 0.45, 1.4, 1.4), 1.3))
+    assert again.chord_ratio == pytest.approx(found.chord_ratio, abs=0.021)
+    assert abs(again.tip_exponent - 0.35) <= 0.15 and abs(ext2 - 1.17) <= 0.03
+    assert all(0.0 <= pf.leading_edge_fraction <= 0.5 and 0.2 <= pf.base_exponent <= 1.5
+               and 1.0 <= e <= 1.35 for _, pf, e in calls)
 
 
 # --- a fly at the edge of the view -----------------------------------------------------------

@@ -10,6 +10,7 @@ from hullrec.angles import body_rotation
 from hullrec.carve import projection_matrices
 from hullrec.segment import estimate_background, fit_segmenter, segment
 from hullrec.selfcheck import body_template, frame_agreement, model_masks
+from hullrec.wingfit import Planform
 from pipeline.sim.flymodel import FlyModel, FlyState
 from pipeline.sim.render import Optics, Renderer
 
@@ -46,7 +47,7 @@ def _score(scene, rotation=None, wing=WING):
                         template=body, voxel_mm=0.05, wings={"left": wing, "right": wing},
                         hinges={s: model.hinge_body(s) for s in ("left", "right")},
                         spans={"left": 2.5, "right": 2.5}, beta=np.radians(45),
-                        chord_ratio=0.28, leading_edge_fraction=0.4)
+                        planform=Planform())
     return frame_agreement(sil, masks)
 
 
@@ -68,7 +69,7 @@ def test_a_wrong_pose_agrees_less(scene):
                         template=body, voxel_mm=0.05, wings={"left": WING, "right": missing},
                         hinges={s: model.hinge_body(s) for s in ("left", "right")},
                         spans={"left": 2.5, "right": 2.5}, beta=np.radians(45),
-                        chord_ratio=0.28, leading_edge_fraction=0.4)
+                        planform=Planform())
     assert frame_agreement(sil, masks).min() < good - 0.05
 
 

@@ -21,6 +21,7 @@ from calibration import project, read_calibration, to_z_up
 from hullrec.angles import body_rotation
 from hullrec.carve import projection_matrices
 from hullrec.config import ReconstructionConfig
+from hullrec.wingfit import Planform
 from pipeline import process, source
 from pipeline.cli import cli
 from pipeline.errors import InputError
@@ -67,7 +68,7 @@ def test_a_projected_point_lands_on_its_pixel():
     head_lab = np.array([0.3, -0.2, 0.4])
     rot = body_rotation(0.6, 0.5, 0.2)  # the body axis seen from the side in every camera
     pose = Pose(frame=0, position=head_lab - rot[:, 0], rotation=rot, wings={})
-    model = WingModel(hinges={}, spans={}, chord_ratio=0.28, leading_edge_fraction=0.4)
+    model = WingModel(hinges={}, spans={}, planform=Planform())
     # (tail = head: no body axis line runs out of the head's disk to skew its centre)
     geo = fly_geometry(pose, model, proj, (1.0, 1.0))
     uv_cal = project(calib.dlt, (r_up.T @ head_lab)[None])[:, 0]  # (n_cams, 2)
