@@ -16,7 +16,7 @@ from scipy.signal import argrelextrema
 
 from hullrec.angles import body_rotation
 
-from .tables import wrap_deg
+from .tables import sweep_deg, wrap_deg
 
 __all__ = ["ACCURACY_FLOORS", "MAX_PITCH_FOR_YAW_DEG", "accuracy", "front_stroke_per_beat",
            "large_errors", "separation"]
@@ -39,7 +39,10 @@ def _rms(x) -> float:
 
 
 def front_stroke_per_beat(stroke_deg: np.ndarray, beats: np.ndarray) -> np.ndarray:
-    """Minimum of a stroke series within each beat ``[beats[k], beats[k+1])`` (NaN-aware)."""
+    """Minimum of a stroke series within each beat ``[beats[k], beats[k+1])`` (NaN-aware; read
+    in the range of the sweep, :func:`pipeline.tables.sweep_deg`, so that a stroke past 180°
+    is not taken for the front-most)."""
+    stroke_deg = sweep_deg(stroke_deg)
     out = np.full(len(beats) - 1, np.nan)
     for k, (a, b) in enumerate(itertools.pairwise(beats)):
         seg = stroke_deg[a:b]

@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-__all__ = ["KINEMATICS_COLUMNS", "WINGBEATS_COLUMNS", "kinematics_table", "wrap_deg"]
+__all__ = ["KINEMATICS_COLUMNS", "WINGBEATS_COLUMNS", "kinematics_table", "sweep_deg",
+           "wrap_deg"]
 
 KINEMATICS_COLUMNS = (
     "frame", "t_ms", "x_mm", "y_mm", "z_mm",
@@ -25,6 +26,16 @@ def wrap_deg(a) -> np.ndarray:
     """Wrap angles (deg) into (-180, 180]."""
     a = np.asarray(a, dtype=float)
     return 180.0 - np.mod(180.0 - a, 360.0)
+
+
+def sweep_deg(a) -> np.ndarray:
+    """Stroke angles (deg) into [-90, 270), the range of a wing's sweep: a wing beats between
+    about sideways-forward and straight back (0 forward, 180 back), so that a stroke just past
+    180° (in the files' range read as -179°) stays the back-most angle rather than becoming
+    the front-most. Per value, so that no error is carried on (an unwrapped series would
+    carry a wrong half-turn to every later frame)."""
+    a = np.asarray(a, dtype=float)
+    return np.mod(a + 90.0, 360.0) - 90.0
 
 
 def kinematics_table(

@@ -8,6 +8,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
+from pipeline.accuracy import front_stroke_per_beat
 from pipeline.analysis import analyze_table, fit_controller, perturbation_timing
 from pipeline.analysis.summary import window_mean, window_rate
 from pipeline.analysis.torque import quasi_steady_torque
@@ -16,6 +17,7 @@ from pipeline.cli import cli
 from pipeline.errors import InputError
 from pipeline.sim.dynamics import Controller
 from pipeline.sim.generate import GenerateOptions, generate_movie
+from pipeline.tables import sweep_deg, wrap_deg
 from pipeline.validation import compare_fit
 
 SAMPLE = Path(__file__).resolve().parents[2] / "sample_data" / "pitch-up"
@@ -76,6 +78,25 @@ def test_front_stroke_angle_is_read_at_its_flip():
     beats = find_wingbeats(t, stroke, stroke)
     np.testing.assert_allclose(beats.phi_front["mean"], 30.0 - 0.5 * beats.t_ms, atol=0.05)
     np.testing.assert_allclose(beats.phi_back["mean"], 170.0, atol=0.05)
+
+
+def test_a_stroke_past_180_is_the_back_most_not_the_front_most():
+    """A back reversal at 185° reads -175° in the files' range: the wingbeats (and the
+    accuracy's per-beat φ_front) read it in the sweep's range, so no false flip appears and
+    φ_front and φ_back stay where they are; φ_back is written back in the files' range."""
+    fps, f = 8000.0, 250.0
+    t = np.arange(0, 40, 1000 / fps)
+    g = np.cos(2 * np.pi * f * t / 1000)
+    stroke = 20.0 + (185.0 - 20.0) * (1 - g) / 2
+    wrapped = wrap_deg(stroke)
+    assert wrapped.min() < -170  # as a file holds it
+    np.testing.assert_allclose(sweep_deg(wrapped), stroke, atol=1e-9)
+    beats = find_wingbeats(t, wrapped, wrapped)
+    assert len(beats) == len(find_wingbeats(t, stroke, stroke)) == 8  # flips 32 ... 288
+    np.testing.assert_allclose(beats.phi_front["mean"], 20.0, atol=0.05)
+    np.testing.assert_allclose(beats.phi_back["mean"], -175.0, atol=0.05)
+    flips = beats.start
+    np.testing.assert_allclose(front_stroke_per_beat(wrapped, flips), 20.0, atol=0.05)
 
 
 @pytest.mark.slow
