@@ -267,12 +267,36 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
     return bad
 
 
+def islands(x: np.ndarray, max_gap: int, max_run: int = 2) -> np.ndarray:
+    """Measured runs of at most ``max_run`` frames with gaps (NaN) on both sides that, taken
+    out, leave one gap of at most ``max_gap`` frames: shape (n,) bool.
+
+    A frame or two measured amid lost ones is not to be trusted: its neighbours were lost
+    for a reason (the wings touching at a reversal, a wing edge-on), and so short a run has
+    no neighbours to be checked against (:func:`trend_outliers`). Taken out, the gap is
+    bridged from the frames measured around it (:func:`_fill`).
+    """
+    out = np.zeros(len(x), bool)
+    runs = _runs(np.isfinite(x), 0)
+    before = runs[0][1] if runs else 0  # the end of the last run kept
+    for k in range(1, len(runs) - 1):
+        (b0, b1), after = runs[k], runs[k + 1][0]
+        if b1 - b0 <= max_run and after - before <= max_gap:
+            out[b0:b1] = True  # a chain of islands: the whole gap is checked
+        else:
+            before = b1
+    return out
+
+
 def _fill(x: np.ndarray, max_gap: int, context: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate interior NaN gaps up to ``max_gap`` frames; returns (x, filled).
 
     Each gap is bridged by a cubic spline through up to ``context`` measured frames on either
     side, so that a gap at a stroke reversal is filled with a turning point rather than
-    flattened (a monotone interpolant would cut the reversal short).
+    flattened (a monotone interpolant would cut the reversal short). The spline is kept within
+    the range of the values measured up to ``4 · context`` frames either side of the gap
+    (about a wingbeat at high-speed frame rates): where the frames next to a gap are off by a
+    few degrees, its cubic can overshoot a reversal by tens of degrees.
     """
     x = x.copy()
     bad = ~np.isfinite(x)
@@ -290,7 +314,9 @@ def _fill(x: np.ndarray, max_gap: int, context: int = 8) -> tuple[np.ndarray, np
         if len(left) < 2 or len(right) < 2:
             continue
         knots = np.r_[left, right]
-        x[a:b] = interpolate.CubicSpline(knots, x[knots])(np.arange(a, b))
+        near = good[(good >= a - 4 * context) & (good < b + 4 * context)]
+        x[a:b] = np.clip(interpolate.CubicSpline(knots, x[knots])(np.arange(a, b)),
+                         x[near].min(), x[near].max())
         filled[a:b] = True
     return x, filled
 
@@ -321,14 +347,20 @@ def _unit(v):
         return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False):
-    """Hampel (and with ``trend`` :func:`trend_outliers`), fill, smooth one series; returns
-    (x, filled mask)."""
-    x = x.copy()
+def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False):
+    """Hampel (and with ``trend`` :func:`trend_outliers`), :func:`islands` out, fill, smooth
+    one series; returns (x, filled mask). A ``periodic`` series (an angle, radians) is
+    unwrapped before, and again once its outliers are out: an outlier half a turn off shifts
+    the unwrapping of every later frame by a turn, and a gap filled across such a shift would
+    sweep a full turn."""
+    x = _unwrap(x) if periodic else x.copy()
     half = cfg.hampel_window // 2 or 1
     x[hampel(x, half, cfg.hampel_sigmas)] = np.nan
     if trend:
         x[trend_outliers(x, half, cfg.hampel_sigmas)] = np.nan
+    x[islands(x, cfg.max_gap_frames)] = np.nan
+    if periodic:
+        x = _unwrap(x)
     x, filled = _fill(x, cfg.max_gap_frames)
     x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
     return x, filled
@@ -489,8 +521,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         res, fl = [], np.zeros(n, bool)
         # stroke and deviation are smooth through the reversals; the pitch turns too fast
         # there for a local quadratic, and its outliers are the Viterbi's business
-        for a, trend in ((_unwrap(phi), True), (theta, True), (_unwrap(eta), False)):
-            x, f = _clean(a, cfg, fps, "savgol", window=bw, trend=trend)
+        for a, trend, turn in ((phi, True, True), (theta, True, False), (eta, False, True)):
+            x, f = _clean(a, cfg, fps, "savgol", window=bw, trend=trend, periodic=turn)
             res.append(x)
             fl |= f
         wings_out[side] = tuple(res)
@@ -611,8 +643,21 @@ def choose_by_continuity(candidates: np.ndarray, scores: np.ndarray,
     return choice
 
 
-def _unwrap(a: np.ndarray) -> np.ndarray:
-    out = a.copy()
-    fin = np.isfinite(a)
-    out[fin] = np.unwrap(a[fin])
+def unwrap_robust(a: np.ndarray, memory: int = 3) -> np.ndarray:
+    """Angles (radians, shape (n,), NaN allowed) unwrapped against the median of the last
+    ``memory`` unwrapped values rather than the last one: each value takes the turn that
+    brings it nearest that median. ``numpy.unwrap`` follows an outlier half a turn off and
+    leaves every later frame a turn away from the ones before it, which then look like the
+    outliers to any later test."""
+    out = np.array(a, dtype=float)
+    done: list[float] = []
+    for i in np.flatnonzero(np.isfinite(out)):
+        if done:
+            ref = float(np.median(done[-memory:]))
+            out[i] += 2 * np.pi * np.round((ref - out[i]) / (2 * np.pi))
+        done.append(float(out[i]))
     return out
+
+
+def _unwrap(a: np.ndarray) -> np.ndarray:
+    return unwrap_robust(a)

@@ -8,7 +8,16 @@ import pytest
 from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
 from hullrec.config import ReconstructionConfig
 from hullrec.parts import FrameParts, WingPart
-from hullrec.track import _fill, choose_by_continuity, fit_hinge, hampel, track, trend_outliers
+from hullrec.track import (
+    _fill,
+    choose_by_continuity,
+    fit_hinge,
+    hampel,
+    islands,
+    track,
+    trend_outliers,
+    unwrap_robust,
+)
 
 
 def test_fit_hinge_recovers_the_common_point(rng):
@@ -67,6 +76,73 @@ def test_fill_keeps_the_turning_point():
     y[10:25] = np.nan  # longer than max_gap: left NaN
     filled, mask = _fill(y, max_gap=8)
     assert np.isnan(filled[10:25]).all()
+
+
+def test_islands_of_one_or_two_frames_amid_a_gap_are_bridged():
+    """Two frames measured 20° wrong amid lost ones (the wings touching at a reversal) are
+    taken out and the whole gap bridged from its sides; a longer run, or a pair whose
+    removal would leave a gap too long to bridge, is kept."""
+    t = np.arange(96)
+    x = 80 * np.cos(2 * np.pi * t / 32)
+    y = x.copy()
+    y[30:34] = np.nan
+    y[34:36] += 20.0  # the island
+    y[36:38] = np.nan
+    out = islands(y, max_gap=8)
+    assert np.flatnonzero(out).tolist() == [34, 35]
+    y[out] = np.nan
+    filled, mask = _fill(y, max_gap=8)
+    assert mask[30:38].all()
+    np.testing.assert_allclose(filled[30:38], x[30:38], atol=2.5)  # 20° before
+    z = x.copy()
+    z[60:63] = np.nan
+    z[66:68] = np.nan  # a run of three between the gaps: kept
+    assert not islands(z, max_gap=8).any()
+    z[63] = z[65] = np.nan  # one frame (64) between gaps: out, leaving 60..67, 8 frames
+    assert np.flatnonzero(islands(z, max_gap=8)).tolist() == [64]
+    assert not islands(z, max_gap=7).any()  # 8 frames could not be bridged: kept
+    w = x.copy()  # two islands in a row: each out only if the gap it joins can be bridged
+    w[[10, 11, 13, 15, 16]] = np.nan  # runs ..9 | 12 | 14 | 17..: gap 10..16, 7 frames
+    assert np.flatnonzero(islands(w, max_gap=7)).tolist() == [12, 14]
+    assert np.flatnonzero(islands(w, max_gap=6)).tolist() == [12]  # 10..13; 14 stays
+
+
+def test_a_gap_between_runs_a_turn_apart_is_not_filled_around_the_circle(rng):
+    """Outliers that walk round the circle leave an unwrapped stroke a turn higher after
+    them; a periodic series is unwrapped again once they are out, so that the gap beside
+    them is filled across the true motion, not through a full turn."""
+    from hullrec.config import ReconstructionConfig
+    from hullrec.track import _clean
+
+    t = np.arange(160)
+    x = 1.5 + 1.2 * np.cos(2 * np.pi * t / 32)
+    raw = x + rng.normal(0.0, 0.01, len(t))  # measured, 0.6° noise
+    raw[48:] += 2 * np.pi  # the runs either side of the gap a turn apart
+    raw[42:48] = np.nan
+    cfg = ReconstructionConfig()
+    out, filled = _clean(raw, cfg, 8000.0, "savgol", window=5, trend=True, periodic=True)
+    assert filled[42:48].all()
+    assert np.max(np.abs(np.angle(np.exp(1j * (out - x))))) < 0.06  # radians
+    out, _ = _clean(raw, cfg, 8000.0, "savgol", window=5, trend=True)
+    assert np.max(np.abs(np.angle(np.exp(1j * (out - x))))) > 1.0  # not periodic: round
+
+
+def test_an_outlier_half_a_turn_off_does_not_unwrap_the_rest_a_turn_away():
+    """numpy.unwrap follows a wrong value half a turn off and carries a turn to every later
+    frame; unwrapped against the median of the last values, the series keeps its level (the
+    outlier stays an outlier)."""
+    t = np.arange(60)
+    x = 1.2 * np.sin(2 * np.pi * t / 32) + 1.4  # radians, up to 2.6
+    raw = np.angle(np.exp(1j * x))
+    raw[30] = np.angle(np.exp(1j * (x[30] + 3.3)))  # half a turn off (and wrapped)
+    raw[31:34] = np.nan
+    out = unwrap_robust(raw)
+    keep = np.isfinite(out) & (t != 30)
+    np.testing.assert_allclose(out[keep], x[keep], atol=1e-9)
+    plain = raw.copy()
+    fin = np.isfinite(plain)
+    plain[fin] = np.unwrap(plain[fin])
+    assert np.abs(plain[34:] - x[34:]).min() > 6.0  # numpy's: a turn away after it
 
 
 def test_continuity_picks_the_smooth_series():
