@@ -518,10 +518,14 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     wings_out = {}
     for side in ("left", "right"):
         phi, theta, eta = wing_angle[side]
+        # the stroke lives in the wing's sweep, [-90°, 270°): a wing cannot point across the
+        # body to the other side, so read there it is continuous and needs no unwrapping
+        # (which across a gap in a fast stroke cannot tell which way the wing went round)
+        phi = np.mod(phi + np.pi / 2, 2 * np.pi) - np.pi / 2
         res, fl = [], np.zeros(n, bool)
         # stroke and deviation are smooth through the reversals; the pitch turns too fast
         # there for a local quadratic, and its outliers are the Viterbi's business
-        for a, trend, turn in ((phi, True, True), (theta, True, False), (eta, False, True)):
+        for a, trend, turn in ((phi, True, False), (theta, True, False), (eta, False, True)):
             x, f = _clean(a, cfg, fps, "savgol", window=bw, trend=trend, periodic=turn)
             res.append(x)
             fl |= f
