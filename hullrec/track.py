@@ -443,10 +443,48 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
                                   sides["a"][f], sides["b"][f])
                       for f in ("tip", "axis", "root", "chord", "alt_chord", "count",
                                 "score", "alt_score", "partial", "unseen")}
-    # 3. hinges in body coordinates
+    # 3. the body cleaned and smoothed. A hull whose body holds far more (or fewer) voxels
+    # than in the frames around it has something else in it (two overlapping translucent
+    # wings look as dark as the body) or lost a part: its body is interpolated from the
+    # frames around it
+    quality, filled_count = {}, {}
+    odd = hampel(body_count.astype(float), 2 * cfg.max_gap_frames, cfg.hampel_sigmas)
+    bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
+    body_filled = np.zeros(n, bool)
+    # Smooth the body frame's axes rather than Euler angles: yaw and roll swing by 180° as the
+    # pitch nears ±90°, which no filter of the angles themselves can follow.
+    out_body = []
+    ok3 = (body_ok & ~odd)[:, None]
+    series = [np.where(ok3, centroid, np.nan)[:, k] for k in range(3)] + \
+        [np.where(ok3, xb, np.nan)[:, k] for k in range(3)] + \
+        [np.where(ok3, zb, np.nan)[:, k] for k in range(3)]
+    for k, x in enumerate(series):
+        cut = cfg.roll_cutoff_hz if k >= 6 else cfg.body_cutoff_hz
+        x, f = _clean(x, cfg, fps, "butter", cutoff=cut)
+        body_filled |= f
+        out_body.append(x)
+    pos = np.column_stack(out_body[:3])
+    xs = _unit(np.column_stack(out_body[3:6]))
+    zs = np.column_stack(out_body[6:9])
+    zs = _unit(zs - np.sum(zs * xs, 1, keepdims=True) * xs)
+    rs = np.stack([xs, np.cross(zs, xs), zs], axis=-1)
+    fin = np.isfinite(rs).all((1, 2))
+    yaw_s, pitch_s, roll_s = (np.where(fin, a, np.nan) for a in body_angles(
+        np.where(fin[:, None, None], rs, np.eye(3))))
+    yaw_s[fin] = np.unwrap(yaw_s[fin])
+    body_missing = ~np.isfinite(pitch_s)
+    quality["body"] = _quality(body_missing, body_filled | ~body_ok, flags["partial"][:, 0],
+                               flags["unseen"][:, 0])
+    filled_count["body"] = int(np.sum((~body_ok | odd) & ~body_missing))
+    # the wings are read in the frame's own body frame, but in the interpolated one where its
+    # body was not to be trusted
+    swap = odd & np.isfinite(rs).all((1, 2)) & np.isfinite(pos).all(1)
+    frame = np.where(swap[:, None, None], rs, rot)
+    centre = np.where(swap[:, None], pos, centroid)
+    # 4. hinges in body coordinates
     rt = np.transpose(rot, (0, 2, 1))
     found, span_mm, wing_angle = {}, {}, {}
-    r_sp = stroke_plane_rotation(np.where(body_ok[:, None, None], rot, np.eye(3)), beta)
+    r_sp = stroke_plane_rotation(np.where(body_ok[:, None, None], frame, np.eye(3)), beta)
     for side in ("left", "right"):
         w = wing[side]
         tip_b = np.einsum("nij,nj->ni", rt, w["tip"] - centroid)
@@ -458,7 +496,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         h = (np.asarray(hinges[side], dtype=float) if hinges is not None else
              fit_hinge(np.where(ok[:, None], tip_b, np.nan), dir_b))
         found[side] = h
-        hinge_lab = centroid + np.einsum("nij,j->ni", rot, h)
+        hinge_lab = centre + np.einsum("nij,j->ni", frame, h)
         span = w["tip"] - hinge_lab
         length = np.linalg.norm(span, axis=1)
         span_mm[side] = float(np.nanmedian(length[ok])) if ok.any() else float("nan")
@@ -486,35 +524,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
         wing[side]["ok"] = ok
 
-    # 5. cleaning
-    quality, filled_count = {}, {}
-    bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
-    body_filled = np.zeros(n, bool)
-    # Smooth the body frame's axes rather than Euler angles: yaw and roll swing by 180° as the
-    # pitch nears ±90°, which no filter of the angles themselves can follow.
-    out_body = []
-    ok3 = body_ok[:, None]
-    series = [centroid[:, k] for k in range(3)] + \
-        [np.where(ok3, xb, np.nan)[:, k] for k in range(3)] + \
-        [np.where(ok3, zb, np.nan)[:, k] for k in range(3)]
-    for k, x in enumerate(series):
-        cut = cfg.roll_cutoff_hz if k >= 6 else cfg.body_cutoff_hz
-        x, f = _clean(x, cfg, fps, "butter", cutoff=cut)
-        body_filled |= f
-        out_body.append(x)
-    pos = np.column_stack(out_body[:3])
-    xs = _unit(np.column_stack(out_body[3:6]))
-    zs = np.column_stack(out_body[6:9])
-    zs = _unit(zs - np.sum(zs * xs, 1, keepdims=True) * xs)
-    rs = np.stack([xs, np.cross(zs, xs), zs], axis=-1)
-    fin = np.isfinite(rs).all((1, 2))
-    yaw_s, pitch_s, roll_s = (np.where(fin, a, np.nan) for a in body_angles(
-        np.where(fin[:, None, None], rs, np.eye(3))))
-    yaw_s[fin] = np.unwrap(yaw_s[fin])
-    body_missing = ~np.isfinite(pitch_s)
-    quality["body"] = _quality(body_missing, body_filled | ~body_ok, flags["partial"][:, 0],
-                               flags["unseen"][:, 0])
-    filled_count["body"] = int(np.sum(~body_ok & ~body_missing))
+    # 5. cleaning (the body's was done above)
     wings_out = {}
     for side in ("left", "right"):
         phi, theta, eta = wing_angle[side]

@@ -4,6 +4,7 @@ from dataclasses import replace
 
 import numpy as np
 import pytest
+from scipy.spatial.transform import Rotation
 
 from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
 from hullrec.config import ReconstructionConfig
@@ -244,6 +245,25 @@ def test_track_gaps_and_missing_frames(rng):
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="voxel_mm"):
         ReconstructionConfig(voxel_mm=-1)
+
+
+def test_a_body_that_holds_more_voxels_than_around_it_is_interpolated(rng):
+    """Once a wingbeat the two wings overlap over the body and join it: the body holds 30 %
+    more voxels and its axis tilts by 12°. Those frames' body is interpolated (``filled``),
+    and their wings are read in the interpolated body frame."""
+    parts, (_, pitch, _, phi, _), hinge = _parts(160, rng)
+    tilt = Rotation.from_rotvec([0.0, np.radians(12.0), 0.0]).as_matrix()
+    hit = np.flatnonzero(np.arange(160) % 32 < 3)
+    for i in hit:
+        p = parts[i]
+        parts[i] = replace(p, axis=tilt @ p.axis, dorsal=tilt @ p.dorsal,
+                           body_count=int(1.3 * p.body_count))
+    k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
+    inner = slice(5, -5)
+    np.testing.assert_allclose(k.pitch[inner], pitch[inner], atol=np.radians(0.3))
+    assert (k.quality["body"][hit[hit > 5]] == "filled").all()
+    for side in ("left", "right"):
+        assert np.nanmax(np.abs(k.wings[side][0][inner] - phi[inner])) < np.radians(1.0)
 
 
 def test_track_flags_parts_measured_or_lost_at_the_edge_of_the_view(rng):
