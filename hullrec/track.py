@@ -13,19 +13,27 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
    :func:`hullrec.angles.body_angles`.
    The wing side on the ``+y_b`` side of the sagittal plane is the left wing, in every frame, so
    wing identity follows the body and cannot swap.
-3. **Hinges**: body-fixed points, one per wing, found for the whole movie as the point closest
-   to all the wing's span lines (each through the tip along the wing's principal axis) in body
-   coordinates, with outlying lines trimmed.
-4. **Wing vectors**: span = hinge → tip; chord = the wing's chord direction orthogonalised to
-   the span, signed so that the leading edge is dorsal (``0 < η < 180°``); wing angles by
+3. **Body cleaning**: the body position and the body frame's axes (not its Euler angles,
+   which swing by 180° near ±90° pitch) are filtered (Hampel, gaps up to ``max_gap_frames``
+   interpolated and flagged ``filled``, zero-phase Butterworth ``sosfiltfilt``); a frame
+   whose body hull holds far more or fewer voxels than the frames around it (Hampel on the
+   log of the count: two overlapping wings joined the body, or it lost a part) is
+   interpolated too, where the gap can be bridged, and its wings are read in the
+   interpolated body frame.
+4. **Hinges and wing vectors**: the hinges are body-fixed points, one per wing (given, or
+   found for the whole movie as the point closest to all the wing's span lines, each through
+   the tip along the wing's principal axis, in body coordinates, outlying lines trimmed);
+   span = hinge → tip; chord = the wing's chord direction orthogonalised to the span, signed
+   so that the leading edge is dorsal (``0 < η < 180°``); wing angles by
    :func:`hullrec.angles.wing_angles`.
-5. **Cleaning**: the body position and the body frame's axes (not its Euler angles, which
-   swing by 180° near ±90° pitch) are filtered; a wing almost lost from the hull, whose tip
-   is much nearer its hinge than usual, or whose wing model fits the silhouettes much worse
-   than usual, is not measured (NaN); Hampel outlier rejection; gaps up
-   to ``max_gap_frames`` are interpolated and flagged ``filled``; zero-phase smoothing
-   (Butterworth ``sosfiltfilt`` for the body, Savitzky–Golay for the wings) on each run of
-   measured frames.
+5. **Wing cleaning**: a wing almost lost from the hull, whose tip is much nearer its hinge
+   than usual, or whose wing model fits the silhouettes much worse than usual, is not
+   measured (NaN); the stroke is read in the wing's sweep (−90° to 270°, where it is
+   continuous), the wing pitch unwrapped against the median of its last values
+   (:func:`unwrap_robust`); Hampel and local-trend outlier rejection; a frame or two
+   measured amid lost ones taken out (:func:`islands`); gaps up to ``max_gap_frames``
+   interpolated (a cubic spline kept within the range measured around it) and flagged
+   ``filled``; Savitzky–Golay smoothing on each run of measured frames.
 6. **Views** (when the frames say how the cameras saw the fly): a part measured while some
    camera's image cut it or did not hold it is ``partial``; a part not measured because too
    few cameras' images held it is ``unseen`` rather than ``missing``.
@@ -49,9 +57,11 @@ __all__ = [
     "choose_by_continuity",
     "fit_hinge",
     "hampel",
+    "islands",
     "leading_edge_prior",
     "track",
     "trend_outliers",
+    "unwrap_robust",
 ]
 
 
@@ -168,9 +178,10 @@ def fit_hinge(tips: np.ndarray, dirs: np.ndarray, trim: float = 3.0) -> np.ndarr
     return h
 
 
-def hampel(x: np.ndarray, half_window: int, sigmas: float) -> np.ndarray:
-    """Outliers of a series (NaN-aware): farther than ``sigmas`` robust SDs from the median of
-    the ``2·half_window + 1`` frames around them."""
+def hampel(x: np.ndarray, half_window: int, sigmas: float,
+           min_sd: float = 1e-9) -> np.ndarray:
+    """Outliers of a series (NaN-aware): farther than ``sigmas`` robust SDs (at least
+    ``min_sd``) from the median of the ``2·half_window + 1`` frames around them."""
     n = len(x)
     if n < 3 or half_window < 1:
         return np.zeros(n, bool)
@@ -181,7 +192,7 @@ def hampel(x: np.ndarray, half_window: int, sigmas: float) -> np.ndarray:
         med = np.nanmedian(win, axis=1)
         mad = 1.4826 * np.nanmedian(np.abs(win - med[:, None]), axis=1)
     with np.errstate(invalid="ignore"):
-        return np.abs(x - med) > sigmas * np.maximum(mad, 1e-9) + 1e-12
+        return np.abs(x - med) > sigmas * np.maximum(mad, min_sd) + 1e-12
 
 
 def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
@@ -353,14 +364,14 @@ def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False)
     unwrapped before, and again once its outliers are out: an outlier half a turn off shifts
     the unwrapping of every later frame by a turn, and a gap filled across such a shift would
     sweep a full turn."""
-    x = _unwrap(x) if periodic else x.copy()
+    x = unwrap_robust(x) if periodic else x.copy()
     half = cfg.hampel_window // 2 or 1
     x[hampel(x, half, cfg.hampel_sigmas)] = np.nan
     if trend:
         x[trend_outliers(x, half, cfg.hampel_sigmas)] = np.nan
     x[islands(x, cfg.max_gap_frames)] = np.nan
     if periodic:
-        x = _unwrap(x)
+        x = unwrap_robust(x)
     x, filled = _fill(x, cfg.max_gap_frames)
     x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
     return x, filled
@@ -448,14 +459,21 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     # wings look as dark as the body) or lost a part: its body is interpolated from the
     # frames around it
     quality, filled_count = {}, {}
-    odd = hampel(body_count.astype(float), 2 * cfg.max_gap_frames, cfg.hampel_sigmas)
+    # (on the log of the count, measured frames only; its robust SD taken as at least 2 %,
+    # about what voxelisation alone moves a hull's volume by from frame to frame)
+    with np.errstate(divide="ignore"):
+        logc = np.where(body_ok & (body_count > 0), np.log(np.maximum(body_count, 1)), np.nan)
+    odd = hampel(logc, 2 * cfg.max_gap_frames, cfg.hampel_sigmas, min_sd=0.02) & body_ok
+    for a, b in _runs(odd | ~body_ok, 0):  # only where the gap can be bridged
+        if a == 0 or b == n or b - a > cfg.max_gap_frames:
+            odd[a:b] = False
     bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
     body_filled = np.zeros(n, bool)
     # Smooth the body frame's axes rather than Euler angles: yaw and roll swing by 180° as the
     # pitch nears ±90°, which no filter of the angles themselves can follow.
     out_body = []
     ok3 = (body_ok & ~odd)[:, None]
-    series = [np.where(ok3, centroid, np.nan)[:, k] for k in range(3)] + \
+    series = [np.where(odd[:, None], np.nan, centroid)[:, k] for k in range(3)] + \
         [np.where(ok3, xb, np.nan)[:, k] for k in range(3)] + \
         [np.where(ok3, zb, np.nan)[:, k] for k in range(3)]
     for k, x in enumerate(series):
@@ -482,12 +500,12 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     frame = np.where(swap[:, None, None], rs, rot)
     centre = np.where(swap[:, None], pos, centroid)
     # 4. hinges in body coordinates
-    rt = np.transpose(rot, (0, 2, 1))
+    rt = np.transpose(frame, (0, 2, 1))
     found, span_mm, wing_angle = {}, {}, {}
     r_sp = stroke_plane_rotation(np.where(body_ok[:, None, None], frame, np.eye(3)), beta)
     for side in ("left", "right"):
         w = wing[side]
-        tip_b = np.einsum("nij,nj->ni", rt, w["tip"] - centroid)
+        tip_b = np.einsum("nij,nj->ni", rt, w["tip"] - centre)
         dir_b = np.einsum("nij,nj->ni", rt, w["axis"])
         counts = w["count"]
         med = np.median(counts[counts > 0]) if np.any(counts > 0) else 0
@@ -571,13 +589,14 @@ def leading_edge_prior(eta: np.ndarray, phi: np.ndarray, weight: float) -> np.nd
     eta : numpy.ndarray, shape (n, k)
         Candidates (radians).
     phi : numpy.ndarray, shape (n,)
-        Stroke angle (radians), NaN where unknown.
+        Stroke angle (radians), NaN where unknown; any range (it is read in the sweep's,
+        -π/2 to 3π/2, where it is continuous).
     """
     fin = np.isfinite(phi)
     rate = np.zeros_like(phi)
     if fin.sum() >= 3:
         idx = np.flatnonzero(fin)
-        rate[idx] = np.gradient(np.unwrap(phi[idx]), idx)
+        rate[idx] = np.gradient(np.mod(phi[idx] + np.pi / 2, 2 * np.pi) - np.pi / 2, idx)
     ref = np.nanpercentile(np.abs(rate[fin]), 90) if fin.any() else 0.0
     strength = np.clip(np.abs(rate) / ref, 0, 1) if ref > 0 else np.zeros_like(rate)
     wrong = np.sign(eta - np.pi / 2) * np.sign(rate)[:, None] < 0
@@ -672,6 +691,3 @@ def unwrap_robust(a: np.ndarray, memory: int = 3) -> np.ndarray:
         done.append(float(out[i]))
     return out
 
-
-def _unwrap(a: np.ndarray) -> np.ndarray:
-    return unwrap_robust(a)

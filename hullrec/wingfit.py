@@ -28,6 +28,7 @@ its span axis, so leading and trailing edge differ) is refined around its best.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -61,6 +62,18 @@ class Planform:
     leading_edge_fraction: float = 0.4
     base_exponent: float = 0.5
     tip_exponent: float = 0.5
+
+    def __post_init__(self):
+        values = (self.chord_ratio, self.leading_edge_fraction, self.base_exponent,
+                  self.tip_exponent)
+        if not all(isinstance(v, int | float) and math.isfinite(v) for v in values):
+            raise ValueError(f"planform numbers must be finite, got {values}")
+        if self.chord_ratio <= 0 or not 0 <= self.leading_edge_fraction <= 1:
+            raise ValueError("planform: chord_ratio must be > 0 and leading_edge_fraction "
+                             f"in [0, 1], got {self.chord_ratio}, {self.leading_edge_fraction}")
+        if self.base_exponent <= 0 or self.tip_exponent <= 0:
+            raise ValueError("planform: the exponents must be > 0, got "
+                             f"{self.base_exponent}, {self.tip_exponent}")
 
     def profile(self, u) -> np.ndarray:
         """Local chord over the widest chord (0..1) at span fractions ``u`` (any shape)."""

@@ -108,7 +108,7 @@ def accuracy(measured: pd.DataFrame, truth: pd.DataFrame) -> dict:
     out["wing_pitch_deg"] = _rms(np.concatenate(pooled["pitch"]))
     out["wing_missing_fraction"] = max(missing)
     # front flips of the true stroke: local minima of the left stroke angle
-    ts = t["left_stroke_deg"].to_numpy()
+    ts = sweep_deg(t["left_stroke_deg"].to_numpy())
     beats = argrelextrema(ts, np.less_equal, order=3)[0]
     beats = beats[(beats > 0) & (beats < len(ts) - 1)]
     errs = []

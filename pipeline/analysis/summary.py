@@ -11,7 +11,7 @@ import pandas as pd
 from hullrec.morphology import Morphology
 
 from ..errors import InputError
-from ..tables import KINEMATICS_COLUMNS, WINGBEATS_COLUMNS
+from ..tables import KINEMATICS_COLUMNS, WINGBEATS_COLUMNS, sweep_deg, wrap_deg
 from .acceleration import peak_pitch_acceleration
 from .attribution import wing_angle_attribution
 from .control import fit_controller
@@ -89,20 +89,22 @@ def analyze_table(table: pd.DataFrame, fps: float, onset_frame: int, *,
     base_back = np.nanmean(back[pre]) if np.isfinite(back[pre]).any() else back[0]
     dphi_back = back - base_back
 
+    # the beats' angles and their changes are taken in the sweep's range; the angles are
+    # written in the files' range (-180, 180]
     wb = pd.DataFrame({
         "beat": np.arange(len(beats)),
         "t_ms": beats.t_ms,
-        "phi_front_deg": front,
-        "phi_back_deg": beats.phi_back["mean"],
+        "phi_front_deg": wrap_deg(front),
+        "phi_back_deg": wrap_deg(back),
         "delta_phi_front_deg": dphi,
         "body_pitch_deg": beats.means(pitch),
         "body_pitch_rate_deg_s": beats.means(rate),
         "pitch_torque_nNm": beats.means(torque) * 1e9,
         "pitch_acceleration_rad_s2": beats.means(torque) / m.pitch_inertia_kg_m2,
-        "left_phi_front_deg": beats.phi_front["left"],
-        "right_phi_front_deg": beats.phi_front["right"],
-        "left_phi_back_deg": beats.phi_back["left"],
-        "right_phi_back_deg": beats.phi_back["right"],
+        "left_phi_front_deg": wrap_deg(beats.phi_front["left"]),
+        "right_phi_front_deg": wrap_deg(beats.phi_front["right"]),
+        "left_phi_back_deg": wrap_deg(beats.phi_back["left"]),
+        "right_phi_back_deg": wrap_deg(beats.phi_back["right"]),
         "delta_phi_back_deg": dphi_back,
     })
     wb = wb[[*WINGBEATS_COLUMNS, *(c for c in wb.columns if c not in WINGBEATS_COLUMNS)]]
@@ -168,7 +170,7 @@ def _extras(table, fps, t, pitch, beats, wb, timing, period, use, morphology) ->
         reasons.append(f"peak acceleration: {exc}")
     dtheta, rate = controller_inputs(t, pitch, period, timing.pitch_ref_deg)
     try:
-        both = table[["left_stroke_deg", "right_stroke_deg"]].to_numpy(float)
+        both = sweep_deg(table[["left_stroke_deg", "right_stroke_deg"]].to_numpy(float))
         n_fin = np.isfinite(both).sum(1)
         stroke = np.where(n_fin > 0, np.nansum(both, 1) / np.maximum(n_fin, 1), np.nan)
         out["controller_models"] = compare_controllers(

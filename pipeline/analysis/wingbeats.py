@@ -7,7 +7,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.signal import find_peaks
 
-from ..tables import sweep_deg, wrap_deg
+from ..tables import sweep_deg
 
 __all__ = ["Wingbeats", "find_wingbeats"]
 
@@ -63,7 +63,8 @@ def find_wingbeats(t_ms: np.ndarray, left_deg: np.ndarray, right_deg: np.ndarray
     t_ms : numpy.ndarray, shape (n,)
     left_deg, right_deg : numpy.ndarray, shape (n,)
         Stroke angles (deg), NaN where not measured (a wing missing uses the other); wrapped
-        or not (read in the range of a wing's sweep, :func:`pipeline.tables.sweep_deg`).
+        or not (read in the range of a wing's sweep, :func:`pipeline.tables.sweep_deg`, as
+        are the per-beat angles returned).
     freq_hz : float
         Expected wingbeat frequency: minima closer than half a period are one flip.
     """
@@ -91,6 +92,6 @@ def find_wingbeats(t_ms: np.ndarray, left_deg: np.ndarray, right_deg: np.ndarray
             near = s[max(0, a - quarter):a + quarter + 1]
             if np.isfinite(seg).mean() >= 0.8 and np.isfinite(near).mean() >= 0.8:
                 f[k], b[k] = np.nanmin(near), np.nanmax(seg)
-        front[key], back[key] = wrap_deg(f), wrap_deg(b)  # the files' range
+        front[key], back[key] = f, b
     return Wingbeats(start=start, stop=stop, t_ms=np.asarray(t_ms, float)[start],
                      phi_front=front, phi_back=back)

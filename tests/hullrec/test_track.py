@@ -253,7 +253,7 @@ def test_a_body_that_holds_more_voxels_than_around_it_is_interpolated(rng):
     and their wings are read in the interpolated body frame."""
     parts, (_, pitch, _, phi, _), hinge = _parts(160, rng)
     tilt = Rotation.from_rotvec([0.0, np.radians(12.0), 0.0]).as_matrix()
-    hit = np.flatnonzero(np.arange(160) % 32 < 3)
+    hit = np.flatnonzero((np.arange(160) % 32 >= 10) & (np.arange(160) % 32 < 13))
     for i in hit:
         p = parts[i]
         parts[i] = replace(p, axis=tilt @ p.axis, dorsal=tilt @ p.dorsal,
@@ -261,7 +261,13 @@ def test_a_body_that_holds_more_voxels_than_around_it_is_interpolated(rng):
     k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
     inner = slice(5, -5)
     np.testing.assert_allclose(k.pitch[inner], pitch[inner], atol=np.radians(0.3))
-    assert (k.quality["body"][hit[hit > 5]] == "filled").all()
+    assert (k.quality["body"][hit] == "filled").all()
+    # at the movie's start the same frames cannot be bridged: kept as measured
+    ends, _, _ = _parts(160, rng)
+    for i in (0, 1, 2):
+        ends[i] = replace(ends[i], body_count=int(1.3 * ends[i].body_count))
+    k = track(ends, 8000.0, ReconstructionConfig(), hinges=hinge)
+    assert (k.quality["body"][:3] == "measured").all()
     for side in ("left", "right"):
         assert np.nanmax(np.abs(k.wings[side][0][inner] - phi[inner])) < np.radians(1.0)
 

@@ -94,9 +94,21 @@ def test_a_stroke_past_180_is_the_back_most_not_the_front_most():
     beats = find_wingbeats(t, wrapped, wrapped)
     assert len(beats) == len(find_wingbeats(t, stroke, stroke)) == 8  # flips 32 ... 288
     np.testing.assert_allclose(beats.phi_front["mean"], 20.0, atol=0.05)
-    np.testing.assert_allclose(beats.phi_back["mean"], -175.0, atol=0.05)
+    np.testing.assert_allclose(beats.phi_back["mean"], 185.0, atol=0.05)
     flips = beats.start
     np.testing.assert_allclose(front_stroke_per_beat(wrapped, flips), 20.0, atol=0.05)
+    # the analysis: changes of φ_back from its baseline are taken in the sweep's range,
+    # the angle written in the files' range
+    table = pd.DataFrame({"frame": np.arange(len(t)), "t_ms": t,
+                          "body_pitch_deg": 45.0 + 0.0 * t,
+                          "left_stroke_deg": wrapped, "right_stroke_deg": wrapped})
+    for c in ("x_mm", "y_mm", "z_mm", "body_yaw_deg", "body_roll_deg", "left_deviation_deg",
+              "right_deviation_deg"):
+        table[c] = 0.0
+    table["left_pitch_deg"] = table["right_pitch_deg"] = 90.0 + 50.0 * g
+    wb, _ = analyze_table(table, fps, 0)
+    np.testing.assert_allclose(wb["phi_back_deg"], -175.0, atol=0.05)
+    np.testing.assert_allclose(wb["delta_phi_back_deg"], 0.0, atol=0.05)
 
 
 @pytest.mark.slow

@@ -220,6 +220,31 @@ def test_overlay_avi_and_fit_score_ranking(truth_outputs, tmp_path):
     cap.release()
 
 
+def test_the_measured_planform_and_tip_extension_are_read(truth_outputs, tmp_path):
+    """reconstruction.json's wing_planform (exponents and tip extension) sets the model;
+    older outputs without them give an ellipse and the settings' extension; a planform that
+    is no planform is a clear error."""
+    out, _ = truth_outputs
+    cfg = ReconstructionConfig()
+    old = read_fitted_movie(out).model
+    assert old.planform == Planform(cfg.chord_ratio, cfg.leading_edge_fraction)
+    assert old.spans["left"] == pytest.approx(2.5)  # tip_extension x the recorded span
+    copy = tmp_path / "movie"
+    shutil.copytree(out, copy)
+    info = json.loads((copy / "reconstruction.json").read_text())
+    info["wing_planform"] = {"chord_ratio": 0.3, "leading_edge_fraction": 0.25,
+                             "base_exponent": 0.6, "tip_exponent": 0.9,
+                             "tip_extension": 1.2}
+    (copy / "reconstruction.json").write_text(json.dumps(info))
+    model = read_fitted_movie(copy).model
+    assert model.planform == Planform(0.3, 0.25, 0.6, 0.9) and model.tip_extension == 1.2
+    assert model.spans["left"] == pytest.approx(1.2 * 2.5 / cfg.tip_extension)
+    info["wing_planform"]["tip_exponent"] = -1.0
+    (copy / "reconstruction.json").write_text(json.dumps(info))
+    with pytest.raises(InputError, match="wing planform"):
+        read_fitted_movie(copy)
+
+
 def test_a_moved_movie_is_a_clear_error(truth_outputs, tmp_path):
     out, movie = truth_outputs
     copy = tmp_path / "movie"

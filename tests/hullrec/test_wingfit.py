@@ -1,0 +1,74 @@
+"""The wing model's planform and the fit of a wing's rotation to silhouettes."""
+
+import cv2
+import numpy as np
+import pytest
+
+from calibration.synthetic import lab_rig
+from hullrec.carve import projection_matrices
+from hullrec.wingfit import Planform, fit_chord
+
+
+def test_the_planform_profile_and_outline():
+    """An ellipse at exponents 0.5 and 0.5; the widest chord is the chord ratio whatever the
+    exponents, where u = a / (a + b); the outline's area is the profile's integral."""
+    u = np.linspace(0.0, 1.0, 201)
+    np.testing.assert_allclose(Planform().profile(u), 2 * np.sqrt(u * (1 - u)), atol=1e-12)
+    pointed = Planform(0.3, 0.25, 0.6, 0.9)
+    assert pointed.profile(0.6 / 1.5) == pytest.approx(1.0)
+    assert np.all(pointed.profile(u) <= 1.0 + 1e-12)
+    assert pointed.profile(u)[-5:].max() < Planform().profile(u)[-5:].max()  # a sharper tip
+    out = pointed.outline(2.0, n=400)
+    x, y = out[:, 0], out[:, 1]
+    area = 0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1)))
+    r = np.linspace(0, 2.0, 4001)
+    expected = np.trapezoid(0.3 * 2.0 * pointed.profile(r / 2.0), r)
+    assert area == pytest.approx(expected, rel=1e-3)
+    # the share ahead of the span axis
+    lead = out[:400, 1] / (out[:400, 1] - out[400:][::-1, 1] + 1e-300)
+    np.testing.assert_allclose(lead[1:-1], 0.25, atol=1e-9)
+    for bad in ((0.3, 0.2, 0.0, 0.5), (0.0, 0.2, 0.5, 0.5), (0.3, 1.5, 0.5, 0.5),
+                (float("nan"), 0.2, 0.5, 0.5)):
+        with pytest.raises(ValueError, match="planform"):
+            Planform(*bad)
+
+
+def _silhouettes(p, planform, root, span, chord, shape):
+    """Fly and body masks of a flat wing of ``planform`` (no body), one per camera."""
+    out = planform.outline(float(np.linalg.norm(span)), n=200)
+    s = span / np.linalg.norm(span)
+    pts = root + out[:, :1] * s + out[:, 1:] * chord
+    full, dark = [], []
+    for pc in p:
+        h = pts @ pc[:, :3].T + pc[:, 3]
+        uv = np.round(h[:, :2] / h[:, 2:]).astype(np.int32)
+        m = np.zeros(shape, np.uint8)
+        cv2.fillPoly(m, [uv.reshape(-1, 1, 2)], 1)
+        full.append(m)
+        dark.append(np.zeros(shape, np.uint8))
+    return full, dark
+
+
+@pytest.mark.parametrize("planform", [Planform(0.3, 0.25, 0.6, 0.9),
+                                      Planform(0.25, 0.15, 0.35, 0.4)])
+def test_the_fit_finds_the_rotation_of_a_non_elliptical_wing(planform, rng):
+    """A pointed (or blunt) wing turned about its span, seen at 15 µm per pixel: the fit with
+    its own planform finds the chord within 2.5°, and scores better than with an ellipse of
+    the same widest chord and share."""
+    rig = lab_rig(seed=7, size=(400, 400), mm_per_px=0.015)
+    p = projection_matrices(rig.dlt)
+    span = 2.4 * np.array([0.3, 0.9, 0.2]) / np.linalg.norm([0.3, 0.9, 0.2])
+    root = np.array([0.04, 0.06, 0.08]) - span / 2
+    s = span / np.linalg.norm(span)
+    for psi in rng.uniform(0, 2 * np.pi, 3):
+        e1 = np.cross(s, [0.0, 0.0, 1.0])
+        e1 /= np.linalg.norm(e1)
+        chord = np.cos(psi) * e1 + np.sin(psi) * np.cross(s, e1)
+        full, dark = _silhouettes(p, planform, root, span, chord, (400, 400))
+        found, score = fit_chord(p, full, dark, root, root + span, planform=planform)
+        err = np.degrees(np.arccos(np.clip(found @ chord, -1, 1)))
+        assert err < 2.5
+        _, ellipse = fit_chord(p, full, dark, root, root + span,
+                               planform=Planform(planform.chord_ratio,
+                                                 planform.leading_edge_fraction))
+        assert score > ellipse
