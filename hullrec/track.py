@@ -30,10 +30,9 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
    than usual, or whose wing model fits the silhouettes much worse than usual, is not
    measured (NaN); the stroke is read in the wing's sweep (−90° to 270°, where it is
    continuous), the wing pitch unwrapped against the median of its last values
-   (:func:`unwrap_robust`); Hampel and local-trend outlier rejection; a frame or two
-   measured amid lost ones taken out (:func:`islands`); gaps up to ``max_gap_frames``
-   interpolated (a cubic spline kept within the range measured around it) and flagged
-   ``filled``; Savitzky–Golay smoothing on each run of measured frames.
+   (:func:`unwrap_robust`); Hampel and local-trend outlier rejection; gaps up to
+   ``max_gap_frames`` interpolated (a cubic spline kept within the range measured around
+   it) and flagged ``filled``; Savitzky–Golay smoothing on each run of measured frames.
 6. **Views** (when the frames say how the cameras saw the fly): a part measured while some
    camera's image cut it or did not hold it is ``partial``; a part not measured because too
    few cameras' images held it is ``unseen`` rather than ``missing``.
@@ -57,7 +56,6 @@ __all__ = [
     "choose_by_continuity",
     "fit_hinge",
     "hampel",
-    "islands",
     "leading_edge_prior",
     "track",
     "trend_outliers",
@@ -278,27 +276,6 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
     return bad
 
 
-def islands(x: np.ndarray, max_gap: int, max_run: int = 2) -> np.ndarray:
-    """Measured runs of at most ``max_run`` frames with gaps (NaN) on both sides that, taken
-    out, leave one gap of at most ``max_gap`` frames: shape (n,) bool.
-
-    A frame or two measured amid lost ones is not to be trusted: its neighbours were lost
-    for a reason (the wings touching at a reversal, a wing edge-on), and so short a run has
-    no neighbours to be checked against (:func:`trend_outliers`). Taken out, the gap is
-    bridged from the frames measured around it (:func:`_fill`).
-    """
-    out = np.zeros(len(x), bool)
-    runs = _runs(np.isfinite(x), 0)
-    before = runs[0][1] if runs else 0  # the end of the last run kept
-    for k in range(1, len(runs) - 1):
-        (b0, b1), after = runs[k], runs[k + 1][0]
-        if b1 - b0 <= max_run and after - before <= max_gap:
-            out[b0:b1] = True  # a chain of islands: the whole gap is checked
-        else:
-            before = b1
-    return out
-
-
 def _fill(x: np.ndarray, max_gap: int, context: int = 8) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate interior NaN gaps up to ``max_gap`` frames; returns (x, filled).
 
@@ -359,8 +336,8 @@ def _unit(v):
 
 
 def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False):
-    """Hampel (and with ``trend`` :func:`trend_outliers`), :func:`islands` out, fill, smooth
-    one series; returns (x, filled mask). A ``periodic`` series (an angle, radians) is
+    """Hampel (and with ``trend`` :func:`trend_outliers`), fill, smooth one series; returns
+    (x, filled mask). A ``periodic`` series (an angle, radians) is
     unwrapped before, and again once its outliers are out: an outlier half a turn off shifts
     the unwrapping of every later frame by a turn, and a gap filled across such a shift would
     sweep a full turn."""
@@ -369,7 +346,6 @@ def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False)
     x[hampel(x, half, cfg.hampel_sigmas)] = np.nan
     if trend:
         x[trend_outliers(x, half, cfg.hampel_sigmas)] = np.nan
-    x[islands(x, cfg.max_gap_frames)] = np.nan
     if periodic:
         x = unwrap_robust(x)
     x, filled = _fill(x, cfg.max_gap_frames)

@@ -14,7 +14,6 @@ from hullrec.track import (
     choose_by_continuity,
     fit_hinge,
     hampel,
-    islands,
     track,
     trend_outliers,
     unwrap_robust,
@@ -77,35 +76,6 @@ def test_fill_keeps_the_turning_point():
     y[10:25] = np.nan  # longer than max_gap: left NaN
     filled, mask = _fill(y, max_gap=8)
     assert np.isnan(filled[10:25]).all()
-
-
-def test_islands_of_one_or_two_frames_amid_a_gap_are_bridged():
-    """Two frames measured 20° wrong amid lost ones (the wings touching at a reversal) are
-    taken out and the whole gap bridged from its sides; a longer run, or a pair whose
-    removal would leave a gap too long to bridge, is kept."""
-    t = np.arange(96)
-    x = 80 * np.cos(2 * np.pi * t / 32)
-    y = x.copy()
-    y[30:34] = np.nan
-    y[34:36] += 20.0  # the island
-    y[36:38] = np.nan
-    out = islands(y, max_gap=8)
-    assert np.flatnonzero(out).tolist() == [34, 35]
-    y[out] = np.nan
-    filled, mask = _fill(y, max_gap=8)
-    assert mask[30:38].all()
-    np.testing.assert_allclose(filled[30:38], x[30:38], atol=2.5)  # 20° before
-    z = x.copy()
-    z[60:63] = np.nan
-    z[66:68] = np.nan  # a run of three between the gaps: kept
-    assert not islands(z, max_gap=8).any()
-    z[63] = z[65] = np.nan  # one frame (64) between gaps: out, leaving 60..67, 8 frames
-    assert np.flatnonzero(islands(z, max_gap=8)).tolist() == [64]
-    assert not islands(z, max_gap=7).any()  # 8 frames could not be bridged: kept
-    w = x.copy()  # two islands in a row: each out only if the gap it joins can be bridged
-    w[[10, 11, 13, 15, 16]] = np.nan  # runs ..9 | 12 | 14 | 17..: gap 10..16, 7 frames
-    assert np.flatnonzero(islands(w, max_gap=7)).tolist() == [12, 14]
-    assert np.flatnonzero(islands(w, max_gap=6)).tolist() == [12]  # 10..13; 14 stays
 
 
 def test_a_gap_between_runs_a_turn_apart_is_not_filled_around_the_circle(rng):
