@@ -330,6 +330,12 @@ def _smooth(x: np.ndarray, kind: str, fps: float, cutoff_hz: float = 0.0,
     return out
 
 
+def _sweep(phi: np.ndarray) -> np.ndarray:
+    """Stroke angles (radians) in the wing's sweep, [-π/2, 3π/2): continuous there, since a
+    wing cannot point across the body to the other side."""
+    return np.mod(phi + np.pi / 2, 2 * np.pi) - np.pi / 2
+
+
 def _unit(v):
     with np.errstate(invalid="ignore", divide="ignore"):
         return v / np.linalg.norm(v, axis=-1, keepdims=True)
@@ -443,7 +449,6 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     for a, b in _runs(odd | ~body_ok, 0):  # only where the gap can be bridged
         if a == 0 or b == n or b - a > cfg.max_gap_frames:
             odd[a:b] = False
-    bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
     body_filled = np.zeros(n, bool)
     # Smooth the body frame's axes rather than Euler angles: yaw and roll swing by 180° as the
     # pitch nears ±90°, which no filter of the angles themselves can follow.
@@ -472,7 +477,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     filled_count["body"] = int(np.sum((~body_ok | odd) & ~body_missing))
     # the wings are read in the frame's own body frame, but in the interpolated one where its
     # body was not to be trusted
-    swap = odd & np.isfinite(rs).all((1, 2)) & np.isfinite(pos).all(1)
+    swap = odd & fin & np.isfinite(pos).all(1)
     frame = np.where(swap[:, None, None], rs, rot)
     centre = np.where(swap[:, None], pos, centroid)
     # 4. hinges in body coordinates
@@ -519,13 +524,14 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         wing[side]["ok"] = ok
 
     # 5. cleaning (the body's was done above)
+    bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
     wings_out = {}
     for side in ("left", "right"):
         phi, theta, eta = wing_angle[side]
         # the stroke lives in the wing's sweep, [-90°, 270°): a wing cannot point across the
         # body to the other side, so read there it is continuous and needs no unwrapping
         # (which across a gap in a fast stroke cannot tell which way the wing went round)
-        phi = np.mod(phi + np.pi / 2, 2 * np.pi) - np.pi / 2
+        phi = _sweep(phi)
         res, fl = [], np.zeros(n, bool)
         # stroke and deviation are smooth through the reversals; the pitch turns too fast
         # there for a local quadratic, and its outliers are the Viterbi's business
@@ -572,7 +578,7 @@ def leading_edge_prior(eta: np.ndarray, phi: np.ndarray, weight: float) -> np.nd
     rate = np.zeros_like(phi)
     if fin.sum() >= 3:
         idx = np.flatnonzero(fin)
-        rate[idx] = np.gradient(np.mod(phi[idx] + np.pi / 2, 2 * np.pi) - np.pi / 2, idx)
+        rate[idx] = np.gradient(_sweep(phi[idx]), idx)
     ref = np.nanpercentile(np.abs(rate[fin]), 90) if fin.any() else 0.0
     strength = np.clip(np.abs(rate) / ref, 0, 1) if ref > 0 else np.zeros_like(rate)
     wrong = np.sign(eta - np.pi / 2) * np.sign(rate)[:, None] < 0
