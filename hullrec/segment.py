@@ -456,8 +456,11 @@ def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
     ``w`` wide. A pin or a leg is a bar several times longer than wide; a head carried on a
     narrow neck, or a rounded end the disk could not fit into, is not. Pieces with thinness
     below ``max_thinness`` and an inscribed radius of at least ``max(2, open_px / 4)`` pixels
-    (not the slivers an opening shaves off every corner) that touch the opened mask go back
-    into the body.
+    (not the slivers an opening shaves off every corner) that come within ``open_px / 2`` of
+    the opened mask go back into the body: a head joined to the thorax by a neck too pale or
+    too thin to be dark is apart from it in the dark silhouette in some views and not in
+    others, and a body that lost its head in one camera's view would move its centroid back
+    by a tenth of a millimetre in just those frames.
 
     Parameters
     ----------
@@ -481,10 +484,11 @@ def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
     np.maximum.at(r, labels.ravel()[inside], dist.ravel()[inside])
     area = stats[:, cv2.CC_STAT_AREA].astype(float)
     keep = (r >= max(2.0, open_px / 4)) & (area < max_thinness * np.pi * r ** 2)
-    # only pieces that touch what the opening kept (a dark blob on its own is not body)
-    touching = np.zeros(n, bool)
-    touching[np.unique(labels[cv2.dilate(opened, np.ones((3, 3), np.uint8)) > 0])] = True
-    keep &= touching
+    # only pieces near what the opening kept (a dark blob far from it is not body)
+    reach = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * max(1, open_px // 2) + 1,) * 2)
+    near = np.zeros(n, bool)
+    near[np.unique(labels[cv2.dilate(opened, reach) > 0])] = True
+    keep &= near
     keep[0] = False
     if not keep.any():
         return opened

@@ -193,6 +193,24 @@ def test_a_small_head_stays_body_while_the_pin_does_not():
     assert (body >= opened).all() and (body <= dark).all()
 
 
+def test_a_head_apart_from_the_thorax_stays_body():
+    """A head that the dark silhouette shows apart from the thorax (a pale neck: a gap of two
+    pixels) is body, as it is where the views show it joined; a compact dark blob farther
+    off than half the opening disk is not."""
+    h, w = 120, 160
+    yy, xx = np.mgrid[0:h, 0:w]
+    thorax = ((xx - 70) / 16) ** 2 + ((yy - 60) / 9) ** 2 <= 1
+    head = (xx - 91) ** 2 + (yy - 60) ** 2 <= 3.6 ** 2   # 1.4 px clear of the thorax
+    blob = (xx - 70) ** 2 + (yy - 84) ** 2 <= 3.6 ** 2   # 11 px below it
+    dark = (thorax | head | blob).astype(np.uint8)
+    disk = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (9, 9))
+    opened = cv2.morphologyEx(dark, cv2.MORPH_OPEN, disk)
+    assert not opened[head].any()
+    body = restore_compact(dark, opened, 9)
+    assert body[head].all()
+    assert not body[blob].any()
+
+
 def test_a_pin_darker_than_the_body_does_not_set_the_body_level(rng):
     """A thick steel pin (transmission 0.05) on a translucent body (0.3) makes a peak of its
     own above the body's; the body level is still the body's, so the body is dark."""
