@@ -35,6 +35,7 @@ __all__ = [
     "BackgroundError",
     "Segmenter",
     "Silhouettes",
+    "body_rim",
     "dark_background",
     "estimate_background",
     "fit_segmenter",
@@ -160,17 +161,22 @@ class Segmenter:
     floor: float = 0.04
     _full: np.ndarray = None
     _dark: np.ndarray = None
+    _edge: np.ndarray = None
     _gain_idx: np.ndarray = None
 
     def __post_init__(self):
         b = self.background.astype(np.float32)
         full = b * np.float32(1 - self.full_contrast)
         dark = b * np.float32(1 - self.dark_contrast)
+        # the body's outline: half its contrast (a blurred or partly covered pixel there is
+        # half body, half background)
+        edge = b * np.float32(1 - max(0.5 * self.body_contrast, self.full_contrast))
         if self.unknown is not None and self.unknown.any():
-            full[self.unknown > 0] = -1.0  # no intensity is below: never fly
-            dark[self.unknown > 0] = -1.0
+            for m in (full, dark, edge):
+                m[self.unknown > 0] = -1.0  # no intensity is below: never fly
         object.__setattr__(self, "_full", full)
         object.__setattr__(self, "_dark", dark)
+        object.__setattr__(self, "_edge", edge)
         h, w = b.shape
         step = max(1, min(h, w) // 64)
         object.__setattr__(self, "_gain_idx", (slice(step // 2, None, step),) * 2)
@@ -384,7 +390,10 @@ class Silhouettes:
     c1)``: the window that was segmented (the masks are 0 outside it). ``pin``: pixel
     coordinates ``(k, 2)`` (x, y) of the largest thin dark part, once :func:`remove_legs` has
     looked (empty when there is none; None when not looked for yet). ``unknown``: the
-    segmenter's unknown pixels (None when there are none).
+    segmenter's unknown pixels (None when there are none). ``rim``: the pixels along the
+    body's outline that the dark level leaves out (:func:`body_rim`; None: none): the carve
+    counts them as body and dark (:meth:`carving`), the 2D measures (axis, pin, wing fits,
+    self-check) keep to the masks themselves, whose rim is missing on every side alike.
     """
 
     full: np.ndarray
@@ -393,11 +402,15 @@ class Silhouettes:
     roi: tuple[int, int, int, int] | None = None
     pin: np.ndarray | None = None
     unknown: np.ndarray | None = None
+    rim: np.ndarray | None = None
 
     def carving(self, name: str) -> np.ndarray:
         """The mask ``name`` for carving: unknown pixels (:attr:`Segmenter.unknown`) count as
-        fly, since they are no evidence that a voxel is empty."""
+        fly, since they are no evidence that a voxel is empty; the body's rim counts as
+        ``dark`` and ``body``."""
         m = getattr(self, name)
+        if self.rim is not None and name in ("dark", "body"):
+            m = m | self.rim
         return m if self.unknown is None else m | self.unknown
 
     def crop(self, name: str) -> tuple[np.ndarray, tuple[int, int]]:
@@ -438,12 +451,36 @@ def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
     dark = _fill_holes(dark) & full  # specks were cleaned from ``full``
     body = restore_compact(dark, cv2.morphologyEx(dark, cv2.MORPH_OPEN, _disk(seg.open_px)),
                            seg.open_px) if seg.open_px > 1 else dark
+    # the body's rim (not the pin's or the legs')
+    rim = body_rim(dark, full, (win < g * seg._edge[r0:r1, c0:c1]).astype(np.uint8)) & \
+        cv2.dilate(body, np.ones((3, 3), np.uint8))
     out = []
-    for m in (full, dark, body):
+    for m in (full, dark, body, rim):
         z = np.zeros(frame.shape, np.uint8)
         z[r0:r1, c0:c1] = m
         out.append(z)
-    return Silhouettes(*out, roi=(r0, r1, c0, c1), unknown=seg.unknown)
+    return Silhouettes(*out[:3], roi=(r0, r1, c0, c1), unknown=seg.unknown, rim=out[3])
+
+
+def body_rim(dark: np.ndarray, full: np.ndarray, edge: np.ndarray) -> np.ndarray:
+    """The pixels along the body's outline that the dark silhouette leaves out.
+
+    The dark level lies near the body's own contrast (two wings over each other must stay
+    below it), so the partly covered and blurred pixels along the body's outline fall short of
+    it: the dark silhouette is the body less a rim, a large share of a small body's image (a
+    head 8 px across loses half its area to a 1 px rim) and more of its thinner parts, which
+    would shrink the body hull and move its centroid toward its thickest part. The rim is the
+    pixels next to the dark silhouette and next to the background at once, at least half as
+    dark as the body (``edge``): where a wing joins the body its pixels border wing, not
+    background, and stay out.
+
+    Parameters
+    ----------
+    dark, full, edge : numpy.ndarray of uint8 0/1, shape (H, W)
+        The dark and full silhouettes, and the pixels past half the body's contrast.
+    """
+    k = np.ones((3, 3), np.uint8)
+    return cv2.dilate(dark, k) & cv2.dilate(1 - full, k) & edge & full & (1 - dark)
 
 
 def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
@@ -553,7 +590,8 @@ def remove_legs(sil: Silhouettes, margin_px: int, min_px: int = 4) -> Silhouette
     h, w = leg.shape
     full[r0:r0 + h, c0:c0 + w] &= 1 - leg
     dark[r0:r0 + h, c0:c0 + w] &= 1 - leg
-    return Silhouettes(full, dark, sil.body, roi=sil.roi, pin=pin, unknown=sil.unknown)
+    return Silhouettes(full, dark, sil.body, roi=sil.roi, pin=pin, unknown=sil.unknown,
+                       rim=sil.rim)
 
 
 def _clean(mask: np.ndarray) -> np.ndarray:

@@ -6,8 +6,10 @@ import pytest
 
 from hullrec.segment import (
     BackgroundError,
+    body_rim,
     estimate_background,
     fit_segmenter,
+    levels_segmenter,
     pin_pixels,
     pool_wing_levels,
     remove_legs,
@@ -209,6 +211,50 @@ def test_a_head_apart_from_the_thorax_stays_body():
     body = restore_compact(dark, opened, 9)
     assert body[head].all()
     assert not body[blob].any()
+
+
+def test_the_body_rim_is_its_outline_not_a_wing_root():
+    """The rim is the ring of pixels between the dark silhouette and the background; where a
+    wing joins the body the wing's pixels border wing, not background, and stay out."""
+    h, w = 80, 120
+    yy, xx = np.mgrid[0:h, 0:w]
+    body = ((xx - 50) / 20) ** 2 + ((yy - 40) / 10) ** 2 <= 1
+    core = ((xx - 50) / 19) ** 2 + ((yy - 40) / 9) ** 2 <= 1       # the body less its rim
+    wing = (np.abs(yy - 40) <= 4) & (xx > 60) & (xx < 110) & ~body
+    full = (body | wing).astype(np.uint8)
+    edge = full.copy()                      # wing and rim both past half the body's contrast
+    rim = body_rim(core.astype(np.uint8), full, edge)
+    assert not (rim & core).any()
+    grown = core | rim.astype(bool)
+    assert grown[body].mean() > 0.98        # the outline is back
+    assert np.sum(rim.astype(bool) & wing) <= 4  # the wing's root stays out but for its corners
+    assert not (rim.astype(bool) & wing & (xx > 72)).any()
+
+
+def test_a_blurred_small_body_keeps_its_outline(rng):
+    """A small body (12 px across), blurred and beside a wing as dark as half the body, is
+    carved to within 10 % of its area (the side the wing joins keeps no rim); the level
+    alone (two wings over each other must stay below it), which the 2D measures keep to,
+    loses a fifth or more."""
+    h, w = 80, 120
+    yy, xx = np.mgrid[0:h, 0:w]
+    body = ((xx - 50) / 14) ** 2 + ((yy - 40) / 6) ** 2 <= 1
+    wing = (((xx - 80) / 18) ** 2 + ((yy - 40) / 4) ** 2 <= 1) & ~body
+    t = np.where(body, 0.08, np.where(wing, 0.45, 1.0))
+    bg = np.full((h, w), 200.0)
+    img = cv2.GaussianBlur(bg * t, (0, 0), 0.8) + rng.normal(0, 1.0, (h, w))
+    frame = np.clip(img, 0, 255).astype(np.uint8)
+    seg = levels_segmenter(bg.astype(np.float32), 0.55, 0.92, noise=0.005, floor=0.04,
+                           open_px=3)
+    sil = segment(frame, seg)
+    assert sil.dark.sum() < 0.8 * body.sum()  # the level alone
+    carved = sil.carving("dark")
+    assert abs(int(carved.sum()) - int(body.sum())) <= 0.10 * body.sum()
+    assert (sil.carving("body") == carved).all()  # no pin here: body and dark alike
+    assert not (carved.astype(bool) & ~cv2.dilate(body.astype(np.uint8),
+                                                  np.ones((3, 3), np.uint8)).astype(bool)).any()
+    assert (carved.astype(bool) & wing & (xx > 70)).sum() == 0
+    assert (sil.carving("full") == sil.full).all()
 
 
 def test_a_pin_darker_than_the_body_does_not_set_the_body_level(rng):
