@@ -383,7 +383,7 @@ def dark_background(frames: np.ndarray, background: np.ndarray, *, min_snr: floa
 
 @dataclass(frozen=True, eq=False)
 class Silhouettes:
-    """The three masks of one camera frame, ``uint8`` 0/1 arrays of shape (H, W).
+    """The masks of one camera frame, ``uint8`` 0/1 arrays of shape (H, W).
 
     ``full``: the whole fly (body, pin, wings, legs); ``dark``: body and pin (no translucent
     wing); ``body``: the dark mask without thin parts (the pin, legs). ``roi`` ``(r0, r1, c0,
@@ -392,8 +392,9 @@ class Silhouettes:
     looked (empty when there is none; None when not looked for yet). ``unknown``: the
     segmenter's unknown pixels (None when there are none). ``rim``: the pixels along the
     body's outline that the dark level leaves out (:func:`body_rim`; None: none): the carve
-    counts them as body and dark (:meth:`carving`), the 2D measures (axis, pin, wing fits,
-    self-check) keep to the masks themselves, whose rim is missing on every side alike.
+    counts them as body and dark (:meth:`carving`), the 2D measures (axis, pin, wing fits)
+    keep to the masks themselves, whose rim is missing on every side alike (the self-check's
+    body template, made of carved voxels, holds it).
     """
 
     full: np.ndarray
@@ -431,7 +432,7 @@ def _fill_holes(mask: np.ndarray) -> np.ndarray:
 
 
 def segment(frame: np.ndarray, seg: Segmenter, roi=None) -> Silhouettes:
-    """Full, dark and body silhouettes of one frame.
+    """Full, dark and body silhouettes of one frame, and the body's rim (:func:`body_rim`).
 
     Parameters
     ----------
@@ -472,7 +473,8 @@ def body_rim(dark: np.ndarray, full: np.ndarray, edge: np.ndarray) -> np.ndarray
     would shrink the body hull and move its centroid toward its thickest part. The rim is the
     pixels next to the dark silhouette and next to the background at once, at least half as
     dark as the body (``edge``): where a wing joins the body its pixels border wing, not
-    background, and stay out.
+    background, and stay out. It is one pixel wide: where blur spreads the outline over more
+    pixels, those nearer the background are left out.
 
     Parameters
     ----------
@@ -522,7 +524,10 @@ def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
     area = stats[:, cv2.CC_STAT_AREA].astype(float)
     keep = (r >= max(2.0, open_px / 4)) & (area < max_thinness * np.pi * r ** 2)
     # only pieces near what the opening kept (a dark blob far from it is not body)
-    reach = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * max(1, open_px // 2) + 1,) * 2)
+    # (at least the 3 × 3 square: a 3 px ellipse is a cross, which a piece touching only at
+    # a corner would miss)
+    reach = (np.ones((3, 3), np.uint8) if open_px // 2 <= 1 else
+             cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * (open_px // 2) + 1,) * 2))
     near = np.zeros(n, bool)
     near[np.unique(labels[cv2.dilate(opened, reach) > 0])] = True
     keep &= near
@@ -591,7 +596,7 @@ def remove_legs(sil: Silhouettes, margin_px: int, min_px: int = 4) -> Silhouette
     full[r0:r0 + h, c0:c0 + w] &= 1 - leg
     dark[r0:r0 + h, c0:c0 + w] &= 1 - leg
     return Silhouettes(full, dark, sil.body, roi=sil.roi, pin=pin, unknown=sil.unknown,
-                       rim=sil.rim)
+                       rim=None if sil.rim is None else sil.rim & full)
 
 
 def _clean(mask: np.ndarray) -> np.ndarray:

@@ -213,6 +213,17 @@ def test_a_head_apart_from_the_thorax_stays_body():
     assert not body[blob].any()
 
 
+def test_a_compact_piece_touching_at_a_corner_goes_back():
+    """With the smallest opening disk (3 px) a compact piece that meets the opened body only
+    at a corner still goes back (the reach is at least the 3 × 3 square)."""
+    opened = np.zeros((40, 40), np.uint8)
+    opened[10:20, 10:20] = 1
+    piece = np.zeros_like(opened)
+    piece[20:25, 20:25] = 1                  # diagonal neighbour of the corner (19, 19)
+    body = restore_compact(opened | piece, opened, 3)
+    assert body[piece > 0].all()
+
+
 def test_the_body_rim_is_its_outline_not_a_wing_root():
     """The rim is the ring of pixels between the dark silhouette and the background; where a
     wing joins the body the wing's pixels border wing, not background, and stay out."""
