@@ -527,7 +527,7 @@ def restore_compact(dark: np.ndarray, opened: np.ndarray, open_px: int,
     # (at least the 3 × 3 square: a 3 px ellipse is a cross, which a piece touching only at
     # a corner would miss)
     reach = (np.ones((3, 3), np.uint8) if open_px // 2 <= 1 else
-             cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * (open_px // 2) + 1,) * 2))
+             _disk(2 * (open_px // 2) + 1))
     near = np.zeros(n, bool)
     near[np.unique(labels[cv2.dilate(opened, reach) > 0])] = True
     keep &= near
@@ -547,7 +547,7 @@ def thin_parts(sil: Silhouettes, margin_px: int):
     """
     d, offset = sil.crop("dark")
     b, _ = sil.crop("body")
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin_px + 1,) * 2)
+    k = _disk(2 * margin_px + 1)
     n, labels, stats, _ = cv2.connectedComponentsWithStats(d & (1 - cv2.dilate(b, k)),
                                                            connectivity=8)
     return n, labels, stats, offset
