@@ -311,7 +311,11 @@ def symmetry_normal(points: np.ndarray, axis: np.ndarray, *, max_points: int = 4
     the origin, containing the axis) reflects the points, and its cost is the mean distance
     of the reflected points to the nearest original point (capped at ``cap_mm``, so that an
     unmatched part counts the same wherever it is); 6° steps over 180°, then 0.5° steps
-    around the best.
+    around the best. A point within a tenth of the wings' reach from the axis (98th
+    percentile) of a candidate plane counts as partly unmatched, fully so in the plane: it
+    is its own mirror image whatever the plane, and two flat wings lying near one plane
+    through the axis (swept back together, a few frames of every stroke) would otherwise
+    make that plane, 90° from the sagittal one, the best.
 
     Parameters
     ----------
@@ -334,12 +338,19 @@ def symmetry_normal(points: np.ndarray, axis: np.ndarray, *, max_points: int = 4
     e2 = np.cross(axis, e1)
     tree = cKDTree(points)
     sub = points[:: max(1, len(points) // max_points)]
+    # a point (nearly) in a candidate plane is no evidence for it: it counts as matched in
+    # proportion to its distance from the plane, up to a tenth of the wings' reach
+    radial = np.linalg.norm(sub - np.outer(sub @ axis, axis), axis=1)
+    near = max(0.1 * float(np.percentile(radial, 98)), 1e-9)
 
     def cost(psi: np.ndarray) -> np.ndarray:
         n = np.cos(psi)[:, None] * e1 + np.sin(psi)[:, None] * e2        # (k, 3)
-        mirrored = sub[None] - 2 * (sub @ n.T).T[:, :, None] * n[:, None]  # (k, m, 3)
+        h = sub @ n.T                                                      # (m, k)
+        mirrored = sub[None] - 2 * h.T[:, :, None] * n[:, None]            # (k, m, 3)
         d, _ = tree.query(mirrored.reshape(-1, 3), distance_upper_bound=cap_mm)
-        return np.minimum(d, cap_mm).reshape(len(psi), -1).mean(axis=1)
+        w = np.minimum(np.abs(h.T) / near, 1.0)                            # (k, m)
+        d = np.minimum(d, cap_mm).reshape(len(psi), -1)
+        return (w * d + (1.0 - w) * cap_mm).mean(axis=1)
 
     coarse = np.radians(np.arange(0.0, 180.0, 6.0))
     best = coarse[int(np.argmin(cost(coarse)))]

@@ -34,6 +34,34 @@ def test_symmetry_normal_finds_the_sagittal_plane(seed):
     assert np.isnan(symmetry_normal(pts[:5], axis)).all()
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_symmetry_normal_not_the_plane_the_wings_lie_in(seed):
+    """Two wings swept back into one plane through the axis (a V, as behind the body after
+    the back reversal) are mirror images through that plane too: the sagittal plane is the
+    one that takes each wing onto the other, not each onto itself."""
+    rng = np.random.default_rng(seed)
+    n = 600
+    tilt = rng.uniform(-0.1, 0.1)  # each wing a little out of the frontal plane
+    r = rng.uniform(0.2, 2.5, n)
+    w = rng.uniform(-0.4, 0.2, n) * np.sin(np.pi * r / 2.5)
+    sweep = np.radians(rng.uniform(35.0, 60.0))  # each wing's angle from the axis
+    # in the V's plane (x along the axis, y' across it): the wing's span and its chord
+    span = np.column_stack([-np.cos(sweep), np.sin(sweep)])
+    chord = np.column_stack([np.sin(sweep), np.cos(sweep)])
+    inplane = 0.3 * np.array([0.3, 1.0]) + r[:, None] * span + w[:, None] * chord
+    left = np.column_stack([inplane[:, 0], inplane[:, 1] * np.cos(tilt),
+                            inplane[:, 1] * np.sin(tilt)])
+    # a hull's thickness, and a right wing a few degrees further along its stroke
+    right = (left * [1, -1, 1]) @ Rotation.from_euler("z", rng.uniform(3.0, 6.0),
+                                                      degrees=True).as_matrix().T
+    left += rng.normal(0, 0.04, left.shape)
+    right += rng.normal(0, 0.04, right.shape)
+    rot = Rotation.random(random_state=seed).as_matrix()
+    pts = np.concatenate([left, right]) @ rot.T
+    found = symmetry_normal(pts, rot[:, 0])
+    assert np.degrees(np.arccos(min(1.0, abs(found @ rot[:, 1])))) < 2.0
+
+
 def _parts(rot, centroid, hinge, tips, pin=False):
     """Frame parts whose wings are lines from the hinge pair to ``tips`` (body coords)."""
     wings = []
