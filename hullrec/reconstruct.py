@@ -655,6 +655,10 @@ def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
     return total / len(items)
 
 
+#: Body coordinates mirrored through the fly's plane of symmetry (``y`` → ``-y``).
+MIRROR = np.array([1.0, -1.0, 1.0])
+
+
 def line_hinges(wings: dict) -> dict:
     """Each wing's hinge (body coordinates, mm) as the point nearest to all its sampled span
     lines (hull tip along the wing's axis, :func:`hullrec.track.fit_hinge`; ``wings`` from
@@ -674,18 +678,24 @@ def fit_hinges(recon: FrameReconstructor, wings: dict, start: dict | None = None
                steps=(0.08, 0.04, 0.02)) -> dict:
     """Wing hinges in body coordinates from the sampled wings (:func:`sampled_wings`).
 
-    From ``start`` (default :func:`line_hinges`), a coordinate search that maximises how well
-    the wing model (of ``recon.wing_planform``), turned about the span from that hinge to the
-    hull tip, fits the silhouettes (:func:`hullrec.wingfit.fit_chord`).
+    A fly is bilaterally symmetric and its body frame's ``y`` axis is the normal of its plane
+    of symmetry, so the two hinges are mirror images, ``(x, ±y, z)``: one point is searched
+    for both wings. From ``start`` (default :func:`line_hinges`; the mean of the left hinge
+    and the mirrored right one), a coordinate search that maximises how well the wing model
+    (of ``recon.wing_planform``), turned about the span from that hinge to the hull's tip,
+    fits the silhouettes of both wings (:func:`hullrec.wingfit.fit_chord`, the mean over the
+    sampled frames of both).
     """
     start = start if start is not None else line_hinges(wings)
-    hinges = {}
-    for side, items in wings.items():
-        def score(h, items=items):
-            return _wing_score(recon, items, h, recon.wing_planform)
+    h0 = 0.5 * (np.asarray(start["left"], float) + MIRROR * np.asarray(start["right"], float))
 
-        hinges[side] = _refine_hinge(np.asarray(start[side], float), score, steps)
-    return hinges
+    def score(h):
+        return float(np.mean([_wing_score(recon, wings[side], h if side == "left" else
+                                          MIRROR * h, recon.wing_planform)
+                              for side in ("left", "right")]))
+
+    h = _refine_hinge(h0, score, steps)
+    return {"left": h, "right": MIRROR * h}
 
 
 #: Bounds of the measured wing shape: the planform's (:class:`hullrec.wingfit.Planform`) chord

@@ -35,6 +35,36 @@ def test_hinge_search_keeps_its_point_when_the_quadratic_is_no_peak():
     np.testing.assert_allclose(found[1:], [0.2, 0.1])
 
 
+def test_hinges_are_one_point_mirrored(monkeypatch, rng):
+    """fit_hinges: one hinge searched for both wings, the right one its mirror image
+    through the plane of symmetry; with each wing's score peaking at slightly different
+    (mirrored) points, the search lands between them, and each wing's frames are scored at
+    its own side's hinge."""
+    import hullrec.reconstruct as rec
+
+    left_peak = np.array([0.35, 0.28, 0.22])
+    right_peak = np.array([0.33, -0.31, 0.25])
+    seen = {"left": [], "right": []}
+
+    def score(recon, items, h, planform):
+        side = items[0]
+        seen[side].append(h.copy())
+        peak = left_peak if side == "left" else right_peak
+        return 1.0 - float(np.sum((h - peak) ** 2))
+
+    class Recon:
+        wing_planform = None
+
+    monkeypatch.setattr(rec, "_wing_score", score)
+    wings = {"left": ["left"] * 4, "right": ["right"] * 4}
+    start = {"left": left_peak + rng.normal(0, 0.05, 3),
+             "right": right_peak + rng.normal(0, 0.05, 3)}
+    found = rec.fit_hinges(Recon(), wings, start=start)
+    assert np.allclose(found["right"], found["left"] * [1, -1, 1])
+    assert np.allclose(found["left"], 0.5 * (left_peak + right_peak * [1, -1, 1]), atol=0.01)
+    assert all(h[1] > 0 for h in seen["left"]) and all(h[1] < 0 for h in seen["right"])
+
+
 def test_planform_search_finds_the_best_fit(monkeypatch):
     """fit_planform: the coarse grid, then the local search, reach the best-fitting planform
     of a known score surface (peak at chord ratio 0.23, leading-edge share 0.13, base
