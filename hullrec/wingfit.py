@@ -281,7 +281,21 @@ def _candidates(found, n: int, coarse_deg: float, fine_deg: float,
             break
     out = [_best_turn(score, s, chords[i] if sc[i] >= sc[i + half] else chords[i + half],
                       coarse_deg, fine_deg) for i in chosen]
-    out.sort(key=lambda cs: -cs[1])
+    return _distinct(out, n, min_separation_deg)
+
+
+def _distinct(cands: list, n: int, min_separation_deg: float) -> list[tuple[np.ndarray, float]]:
+    """The best ``n`` of ``(chord, score)`` candidates, best first, each at least
+    ``min_separation_deg`` from every better one as an axis (a chord and its reverse are
+    one wing plane, which the tracking reads as one wing pitch): two peaks refined each
+    within its own range can end on the same one."""
+    out = []
+    for c, sc in sorted(cands, key=lambda cs: -cs[1]):
+        if all(np.degrees(np.arccos(min(1.0, abs(float(np.dot(c, k)))))) >= min_separation_deg
+               for k, _ in out):
+            out.append((c, sc))
+        if len(out) == n:
+            break
     return out
 
 
@@ -393,14 +407,15 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
                     pad_mm=max_shift_mm)
     if found is None:
         return tip, []
-    cands = _candidates(found, n, coarse_deg, fine_deg, min_separation_deg)
+    # spare peaks: refined, two of them can end on one
+    cands = _candidates(found, n + 2, coarse_deg, fine_deg, min_separation_deg)
     if not cands or max_shift_mm <= 0 or not len(steps_mm):
-        return tip, cands
+        return tip, cands[:n]
     score, s0 = found[0], found[1]
     # from the best rotation, and from any runner-up nearly as good (the tip of a hull can
     # favour the mirror rotation): the search that ends best sets the span
     searched = [(i, _move_span(score, root, tip, s0, c, sc, steps_mm, max_shift_mm, turn_deg))
-                for i, (c, sc) in enumerate(cands) if sc >= 0.95 * cands[0][1]]
+                for i, (c, sc) in enumerate(cands[:n]) if sc >= 0.95 * cands[0][1]]
     won, (span, chord, _) = max(searched, key=lambda r: r[1][2])
     out = []
     for c, _ in cands:  # every rotation, refined about that span
@@ -408,5 +423,4 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
         out.append(_best_turn(score, span, c / np.linalg.norm(c), turn_deg, fine_deg))
     out[won] = max(out[won], _best_turn(score, span, chord, turn_deg, fine_deg),
                    key=lambda cs: cs[1])
-    out.sort(key=lambda cs: -cs[1])
-    return root + np.linalg.norm(tip - root) * span, out
+    return root + np.linalg.norm(tip - root) * span, _distinct(out, n, min_separation_deg)

@@ -72,3 +72,22 @@ def test_the_fit_finds_the_rotation_of_a_non_elliptical_wing(planform, rng):
                                planform=Planform(planform.chord_ratio,
                                                  planform.leading_edge_fraction))
         assert score > ellipse
+
+
+def test_candidates_are_distinct_wing_planes(rng):
+    """The runner-up handed to the tracking is another wing plane: two refined peaks that
+    ended on one plane (or on a chord and its reverse, one wing pitch once read) count once,
+    and the next distinct candidate takes the second place."""
+    from hullrec.wingfit import _distinct
+
+    s = np.array([0.0, 1.0, 0.0])
+    a = np.array([1.0, 0.0, 0.0])
+    turned = np.array([np.cos(0.1), 0.0, np.sin(0.1)])    # 5.7° from a
+    reverse = -np.array([np.cos(0.05), 0.0, np.sin(0.05)])  # a reversed, 2.9° off
+    other = np.array([np.cos(1.2), 0.0, np.sin(1.2)])       # 69° from a
+    assert abs(np.dot(s, other)) < 1e-12
+    cands = [(turned, 0.79), (other, 0.6), (a, 0.8), (reverse, 0.78)]
+    order = rng.permutation(len(cands))
+    got = _distinct([cands[i] for i in order], 2, 20.0)
+    assert [sc for _, sc in got] == [0.8, 0.6]
+    assert len(_distinct([(a, 0.8), (turned, 0.7)], 2, 20.0)) == 1
