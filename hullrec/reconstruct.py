@@ -638,19 +638,27 @@ def sampled_wings(samples: list) -> dict:
 
 
 def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
-                planform: Planform, extension: float | None = None) -> float:
+                planform: Planform, extension: float | None = None, *,
+                free_span: bool = False) -> float:
     """Mean silhouette fit of the model wing of ``planform`` from the body-fixed hinge ``h``
-    to ``extension`` (default :attr:`FrameReconstructor.wing_tip_extension`) × the hull's tip
-    (as in :meth:`FrameReconstructor.fit_wings`, rotation fitted per frame)."""
+    to ``extension`` (default :attr:`FrameReconstructor.wing_tip_extension`) × the hull's tip,
+    its rotation fitted per frame; with ``free_span`` its span's direction too, as in
+    :meth:`FrameReconstructor.fit_wings` (:func:`hullrec.wingfit.fit_wing`)."""
     cfg = recon.config
     ext = recon.wing_tip_extension if extension is None else extension
     total = 0.0
     for c, rot, w, sil in items:
         hinge = c + rot @ h
         tip = hinge + ext * (w.tip - hinge)
-        _, sc = fit_chord(recon.projections, [s.full for s in sil], [s.dark for s in sil],
-                          hinge, tip, planform=planform, coarse_deg=cfg.hinge_sweep_deg,
-                          fine_deg=3.0)
+        full, dark = [s.full for s in sil], [s.dark for s in sil]
+        if free_span:
+            found = fit_wing(recon.projections, full, dark, hinge, tip, planform=planform,
+                             n=1, max_shift_mm=cfg.span_shift_mm,
+                             coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)[1]
+            sc = found[0][1] if found else 0.0
+        else:
+            _, sc = fit_chord(recon.projections, full, dark, hinge, tip, planform=planform,
+                              coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)
         total += sc
     return total / len(items)
 
@@ -717,8 +725,11 @@ def fit_planform(recon: FrameReconstructor, wings: dict, hinges: dict, *,
     the share of the chord ahead of the hinge-to-tip line, the exponents of its taper to the
     root and to the tip; and the tip extension, its span over the hinge-to-hull-tip distance:
     a hull's tip falls short of the wing's end, the more so the more pointed the tip) are
-    chosen for the best mean fit of both wings, each turned per frame about its span from its
-    hinge: without ``start``, the best elliptical planform of the grid
+    chosen for the best mean fit of both wings, each posed per frame from its hinge as the
+    frames are (:meth:`FrameReconstructor.fit_wings`: the span's direction refined on the
+    silhouettes too; on the hull's tip alone, which leans toward the wider side of the chord,
+    a planform with too much of its chord ahead of the span fitted better): without
+    ``start``, the best elliptical planform of the grid
     :data:`PLANFORM_GRID` (at ``recon``'s tip extension), then (and from ``start``, a
     planform and an extension) a coordinate search by ``steps`` (one step per number) within
     :data:`PLANFORM_BOUNDS`. A share ``f`` and ``1 - f`` describe the same wing turned over,
@@ -738,7 +749,8 @@ def fit_planform(recon: FrameReconstructor, wings: dict, hinges: dict, *,
                                                                    strict=True))
         if (pf, every) not in seen:
             seen[pf, every] = float(np.mean([_wing_score(recon, items[::every], hinges[side],
-                                                         Planform(*pf[:4]), pf[4])
+                                                         Planform(*pf[:4]), pf[4],
+                                                         free_span=True)
                                              for side, items in wings.items()]))
         return pf
 

@@ -76,7 +76,8 @@ def test_planform_search_finds_the_best_fit(monkeypatch):
     calls = []
     peak = np.array([0.23, 0.13, 0.8, 0.35, 1.17])
 
-    def score(recon, items, h, planform, extension):
+    def score(recon, items, h, planform, extension, free_span=False):
+        assert free_span  # posed as the frames are
         calls.append((len(items), planform, extension))
         v = np.array([planform.chord_ratio, planform.leading_edge_fraction,
                       planform.base_exponent, planform.tip_exponent, extension])
@@ -95,7 +96,7 @@ def test_planform_search_finds_the_best_fit(monkeypatch):
     got = np.array([found.chord_ratio, found.leading_edge_fraction, found.base_exponent,
                     found.tip_exponent, ext])
     assert np.all(np.abs(got - peak) <= [0.02, 0.05, 0.15, 0.15, 0.03])
-    assert best == pytest.approx(score(None, [], None, found, ext))
+    assert best == pytest.approx(score(None, [], None, found, ext, free_span=True))
     again, ext2, _ = rec.fit_planform(Recon(), wings, hinges,
                                       start=(Planform(0.4, 0.45, 1.4, 1.4), 1.3))
     assert again.chord_ratio == pytest.approx(found.chord_ratio, abs=0.021)
