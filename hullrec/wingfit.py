@@ -407,8 +407,9 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
                     pad_mm=max_shift_mm)
     if found is None:
         return tip, []
-    # spare peaks: refined, two of them can end on one
-    cands = _candidates(found, n + 2, coarse_deg, fine_deg, min_separation_deg)
+    # spare peaks for the runners-up: refined, two of them can end on one
+    cands = _candidates(found, n + 2 if n > 1 else n, coarse_deg, fine_deg,
+                        min_separation_deg)
     if not cands or max_shift_mm <= 0 or not len(steps_mm):
         return tip, cands[:n]
     score, s0 = found[0], found[1]
