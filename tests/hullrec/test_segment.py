@@ -106,6 +106,25 @@ def test_legs_leave_the_silhouettes_but_the_pin_stays(rng):
     np.testing.assert_array_equal(pin_pixels(out, margin_px=3), out.pin)
     np.testing.assert_array_equal(pin_pixels(s, margin_px=3), out.pin)
     np.testing.assert_array_equal(out.body, s.body)
+    # the body's rim (a blurred body has one) stays, within what is left of the fly
+    soft = remove_legs(segment(cv2.GaussianBlur(img, (0, 0), 0.8), seg), margin_px=3)
+    assert soft.rim is not None and soft.rim.sum() > 20
+    assert not (soft.rim & (1 - soft.full)).any()
+
+
+def test_the_rim_runs_along_the_body_not_the_pin(rng):
+    """A blurred pin has an outline past half the body's contrast too, next to the dark pin
+    and to the background: it is no body, and the carve must not count it as body."""
+    frames, _, _, _ = _scene(rng, n=12)
+    img = frames[3].copy()
+    cv2.line(img, (50, 60), (50, 14), 20, 2)
+    img = cv2.GaussianBlur(img, (0, 0), 0.8)
+    seg = fit_segmenter(frames, estimate_background(frames), open_px=7)
+    s = segment(img, seg)
+    assert s.dark[20:40, 49:52].any() and not s.body[20:40, :].any()  # a pin, opened out
+    outline = body_rim(s.dark, s.full, (img < seg.gain(img) * seg._edge).astype(np.uint8))
+    assert outline[20:40, :].any()          # the pin has an outline of its own
+    assert s.rim is not None and s.rim.any() and not s.rim[20:40, :].any()
 
 
 def _cluttered(rng, n=40, h=120, w=160):
