@@ -34,13 +34,18 @@ from .angles import body_rotation, stroke_plane_rotation, wing_vectors
 from .carve import pixels_per_mm
 from .wingfit import Planform
 
-__all__ = ["SUSPECT_SCORE", "FlyView", "body_template", "check_movie", "compared_masks",
-           "frame_agreement", "model_masks", "wing_outlines"]
+__all__ = ["SUSPECT_MOVIE_SHARE", "SUSPECT_SCORE", "FlyView", "body_template", "check_movie",
+           "compared_masks", "frame_agreement", "model_masks", "wing_outlines"]
 
 #: A frame whose worst camera agrees less than this with the fitted model is ``suspect``.
 #: (On the family of generated movies, frames with errors beyond the accuracy floors score
 #: lower; see docs/architecture.md, "Self-check".)
 SUSPECT_SCORE = 0.75
+#: A movie with more than this share of its checked frames ``suspect`` is not trusted as a
+#: whole (``summary.json`` ``self_check``): a wrong wing model or hinge, shared by every
+#: frame, fails many frames at once. (On the family, the three movies above it are its three
+#: worst in wing pitch, 18-32° RMS; the rest stay at 5 % or below.)
+SUSPECT_MOVIE_SHARE = 0.1
 
 
 @dataclass(frozen=True, eq=False)

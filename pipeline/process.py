@@ -37,7 +37,13 @@ from hullrec.angles import body_rotation
 from hullrec.config import ReconstructionConfig
 from hullrec.reconstruct import VIEWS, FrameReconstructor, fit_reconstructor, wing_constrained
 from hullrec.segment import BackgroundError
-from hullrec.selfcheck import SUSPECT_SCORE, FlyView, body_template, check_movie
+from hullrec.selfcheck import (
+    SUSPECT_MOVIE_SHARE,
+    SUSPECT_SCORE,
+    FlyView,
+    body_template,
+    check_movie,
+)
 from hullrec.track import Kinematics, track
 
 from .errors import InputError
@@ -364,23 +370,33 @@ def _swap_in(stage: Path, out: Path) -> None:
 def self_check_summary(table, names) -> dict:
     """The self-check in figures: medians, the worst 5 %, and the suspect frames."""
     if "fit_score" not in table:
-        return {"threshold": SUSPECT_SCORE, "frames_checked": 0}
+        return {"threshold": SUSPECT_SCORE, "frames_checked": 0, "trusted": None,
+                "reason": "no frame was checked"}
     fit = table["fit_score"].to_numpy(float)
     ok = np.isfinite(fit)
 
     def r(x):
         return round(float(x), 4) if np.isfinite(x) else None
 
+    # flagged: below the threshold with no part missing (a missing part is flagged)
+    suspect = int(np.sum(np.any([table[f"{p}_quality"] == "suspect"
+                                 for p in ("body", "left", "right")], axis=0)))
+    share = suspect / max(int(ok.sum()), 1)
+    trusted = share <= SUSPECT_MOVIE_SHARE
     return {"threshold": SUSPECT_SCORE, "frames_checked": int(ok.sum()),
             "median": r(np.median(fit[ok])) if ok.any() else None,
             "p05": r(np.percentile(fit[ok], 5)) if ok.any() else None,
             "below_threshold": int(np.sum(fit[ok] < SUSPECT_SCORE)),
-            # flagged: below the threshold with no part missing (a missing part is flagged)
-            "suspect_frames": int(np.sum(np.any([table[f"{p}_quality"] == "suspect"
-                                                 for p in ("body", "left", "right")], axis=0))),
+            "suspect_frames": suspect,
             "camera_median": {n: r(np.nanmedian(table[f"fit_{n}"].to_numpy(float)))
                               if np.isfinite(table[f"fit_{n}"].to_numpy(float)).any()
-                              else None for n in names}}
+                              else None for n in names},
+            "trusted": bool(trusted),
+            "reason": None if trusted else (
+                f"{suspect} of {int(ok.sum())} frames ({100 * share:.0f} %) fit the "
+                f"silhouettes below {SUSPECT_SCORE}: more than "
+                f"{100 * SUSPECT_MOVIE_SHARE:.0f} %, so the movie's wing model or hinges "
+                "may be wrong throughout")}
 
 
 def _table(kin: Kinematics, movie: Movie, status: np.ndarray):
@@ -425,7 +441,8 @@ def frames_record(movie: Movie) -> dict:
 
 
 def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: str,
-             orientation: dict | None = None, frames: dict | None = None) -> None:
+             orientation: dict | None = None, frames: dict | None = None,
+             self_check: dict | None = None) -> None:
     """Analysis and report of a movie's fresh kinematics (failures leave a reason)."""
     import pandas as pd
 
@@ -436,6 +453,10 @@ def _analyse(table, out: Path, fps: float, onset: int, pulse_ms: float, name: st
             **(frames or {})}
     if orientation is not None:
         base["orientation"] = orientation
+    if self_check is not None:
+        base["self_check"] = {k: self_check.get(k) for k in
+                              ("trusted", "reason", "median", "suspect_frames",
+                               "frames_checked")}
     try:
         wb, summary = analyze_table(table, fps, onset, name=kin_csv)
     except InputError as exc:
@@ -524,12 +545,15 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
         except BaseException:
             shutil.rmtree(stage, ignore_errors=True)
             raise
+    if info["self_check"]["trusted"] is False:
+        log.warning("%s: self-check: %s", movie.name, info["self_check"]["reason"])
     try:
         atomic_write_text(stage / "kinematics.csv",
                           table.to_csv(index=False, float_format="%.6g"))
         write_body_template(stage / TEMPLATE_FILE, BodyTemplate(template, cfg.voxel_mm))
         _analyse(table, stage, movie.fps, movie.onset_frame, movie.info.pulse_ms,
-                 movie.name, orientation=info["orientation"], frames=frames_record(movie))
+                 movie.name, orientation=info["orientation"], frames=frames_record(movie),
+                 self_check=info["self_check"])
         atomic_write_text(stage / MARKER, json.dumps(info, indent=2) + "\n")  # last
         _swap_in(stage, out)
     except BaseException:

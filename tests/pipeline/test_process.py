@@ -126,6 +126,7 @@ def test_generated_movie_follows_conventions_within_the_floors(processed, small_
     assert table.frame.iloc[0] == -47 and table.t_ms.iloc[47 - 7] == 0  # onset: frame -7
     summary = json.loads((res.out_dir / "summary.json").read_text())
     assert (summary["onset_frame"], summary["onset_source"]) == (-7, "movie.toml")
+    assert summary["self_check"]["trusted"] is True and summary["self_check"]["reason"] is None
 
 
 def _add_frames_at_the_end(path: Path, k: int) -> None:
@@ -361,6 +362,34 @@ def test_an_upside_down_reading_is_flagged():
     flagged = _flag_orientation(kin)
     assert list(flagged.quality["body"]) == ["suspect", "filled", "missing"]
     assert list(_flag_orientation(replace(kin, hinges=good)).quality["left"]) == list(q)
+
+
+def test_a_movie_with_many_suspect_frames_is_not_trusted(rng):
+    """The self-check's verdict on the movie: more than SUSPECT_MOVIE_SHARE of its checked
+    frames suspect (a wing model or hinge wrong in every frame fails many at once) and the
+    movie is not trusted, with the share in the reason; a few suspect frames do not."""
+    import pandas as pd
+
+    from hullrec.selfcheck import SUSPECT_MOVIE_SHARE
+    from pipeline.process import self_check_summary
+
+    n = 200
+
+    def table(k):
+        fit = rng.uniform(0.8, 0.95, n)
+        bad = rng.choice(n, k, replace=False)
+        fit[bad] = 0.6
+        q = np.full(n, "measured", object)
+        q[bad] = "suspect"
+        return pd.DataFrame({"fit_score": fit, "fit_xy": fit, "body_quality": "measured",
+                             "left_quality": q, "right_quality": "measured"})
+
+    few = self_check_summary(table(int(SUSPECT_MOVIE_SHARE * n)), ["xy"])
+    assert few["trusted"] and few["reason"] is None and few["suspect_frames"] == 20
+    many = self_check_summary(table(int(SUSPECT_MOVIE_SHARE * n) + 1), ["xy"])
+    assert many["trusted"] is False and "21 of 200 frames (10 %)" in many["reason"]
+    none = self_check_summary(pd.DataFrame({"frame": [0]}), ["xy"])
+    assert none["trusted"] is None and none["frames_checked"] == 0
 
 
 def test_view_flags_from_the_frames():
