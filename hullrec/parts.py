@@ -3,9 +3,8 @@
 Per frame (pure geometry, lab frame, mm):
 
 - **body**: voxels inside every body silhouette (the pin and legs were opened away in 2D);
-  centroid, and long axis: the mean of the 2D silhouettes' (:func:`silhouette_axis`) and the
-  body voxels' principal axis (head and tail are resolved over time, in
-  :mod:`hullrec.track`);
+  centroid, and long axis from the 2D silhouettes' axes (:func:`silhouette_axis`; head and
+  tail are resolved over time, in :mod:`hullrec.track`);
 - **pin**: voxels inside every dark silhouette but not the body, away from the body surface;
   the largest connected group, when it is a rod (:func:`elongation`; a compact dark group is
   no pin). It lies in the sagittal plane on the dorsal side, which gives the body's roll;
@@ -234,10 +233,7 @@ def silhouette_axis(projections: np.ndarray, silhouettes) -> np.ndarray:
     back-projects to a plane that holds the 3D axis; the axis is the direction closest to all
     planes, each weighted by its silhouette's elongation (a view along the axis says nothing).
     Unlike the principal axis of the voxel hull, this is not biased by the hull's excess
-    volume, which depends on how the body sits relative to the cameras; but a 2D outline's
-    axis is not the projection of the 3D axis where the outline is lopsided in that view (a
-    body bent at the neck or waist, seen obliquely; wings over the body), so
-    :func:`measure_parts` takes the mean of the two.
+    volume, which depends on how the body sits relative to the cameras.
 
     Parameters
     ----------
@@ -385,11 +381,8 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     ----------
     hull : Hull
     axis : numpy.ndarray, shape (3,), optional
-        Long body axis measured otherwise (e.g. :func:`silhouette_axis`): the body's axis is
-        then the mean of it and the principal axis of the body voxels (the silhouettes' axes
-        lean where a body bent at neck or waist, or a wing over it, makes its outline
-        lopsided in a view; the hull's where its excess volume, which depends on how the body
-        sits before the cameras, is), else that principal axis alone.
+        Long body axis measured otherwise (e.g. :func:`silhouette_axis`); default the
+        principal axis of the body voxels.
     pin_direction : numpy.ndarray, shape (3,), optional
         The pin's direction measured otherwise (:func:`silhouette_pin`); default the direction
         from the body centroid to the pin voxels. The pin voxels still give its dorsal sign.
@@ -426,11 +419,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     bidx = bidx[grp]
     centroid = bpts.mean(0)
     q = bpts - centroid
-    _, v = np.linalg.eigh(q.T @ q)
     if axis is None or not np.isfinite(axis).all():
+        _, v = np.linalg.eigh(q.T @ q)
         axis = v[:, 2]
-    else:  # two measures, biased differently: their mean
-        axis = _unit(v[:, 2] + np.sign(np.dot(v[:, 2], axis)) * _unit(np.asarray(axis, float)))
 
     rest = ~body
     near_body = np.zeros(len(hull), bool)
