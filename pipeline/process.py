@@ -382,7 +382,7 @@ def self_check_summary(table, names) -> dict:
     suspect = int(np.sum(np.any([table[f"{p}_quality"] == "suspect"
                                  for p in ("body", "left", "right")], axis=0)))
     share = suspect / max(int(ok.sum()), 1)
-    trusted = share <= SUSPECT_MOVIE_SHARE
+    trusted = bool(share <= SUSPECT_MOVIE_SHARE) if ok.any() else None
     return {"threshold": SUSPECT_SCORE, "frames_checked": int(ok.sum()),
             "median": r(np.median(fit[ok])) if ok.any() else None,
             "p05": r(np.percentile(fit[ok], 5)) if ok.any() else None,
@@ -391,8 +391,8 @@ def self_check_summary(table, names) -> dict:
             "camera_median": {n: r(np.nanmedian(table[f"fit_{n}"].to_numpy(float)))
                               if np.isfinite(table[f"fit_{n}"].to_numpy(float)).any()
                               else None for n in names},
-            "trusted": bool(trusted),
-            "reason": None if trusted else (
+            "trusted": trusted,
+            "reason": "no frame was checked" if trusted is None else None if trusted else (
                 f"{suspect} of {int(ok.sum())} frames ({100 * share:.0f} %) fit the "
                 f"silhouettes below {SUSPECT_SCORE}: more than "
                 f"{100 * SUSPECT_MOVIE_SHARE:.0f} %, so the movie's wing model or hinges "

@@ -390,6 +390,8 @@ def test_a_movie_with_many_suspect_frames_is_not_trusted(rng):
     assert many["trusted"] is False and "21 of 200 frames (10 %)" in many["reason"]
     none = self_check_summary(pd.DataFrame({"frame": [0]}), ["xy"])
     assert none["trusted"] is None and none["frames_checked"] == 0
+    blank = table(0).assign(fit_score=np.nan, fit_xy=np.nan)
+    assert self_check_summary(blank, ["xy"])["trusted"] is None
 
 
 def test_view_flags_from_the_frames():
