@@ -40,7 +40,7 @@ from .segment import (
     segment,
 )
 from .track import fit_hinge
-from .wingfit import Planform, fit_chord, fit_wing
+from .wingfit import Planform, fit_wing
 
 __all__ = [
     "VIEWS",
@@ -650,16 +650,12 @@ def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
     for c, rot, w, sil in items:
         hinge = c + rot @ h
         tip = hinge + ext * (w.tip - hinge)
-        full, dark = [s.full for s in sil], [s.dark for s in sil]
-        if free_span:
-            found = fit_wing(recon.projections, full, dark, hinge, tip, planform=planform,
-                             n=1, max_shift_mm=cfg.span_shift_mm,
-                             coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)[1]
-            sc = found[0][1] if found else 0.0
-        else:
-            _, sc = fit_chord(recon.projections, full, dark, hinge, tip, planform=planform,
-                              coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)
-        total += sc
+        # (fit_chord is this with the span kept)
+        found = fit_wing(recon.projections, [s.full for s in sil], [s.dark for s in sil],
+                         hinge, tip, planform=planform, n=1,
+                         max_shift_mm=cfg.span_shift_mm if free_span else 0.0,
+                         coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)[1]
+        total += found[0][1] if found else 0.0
     return total / len(items)
 
 
