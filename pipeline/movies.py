@@ -291,6 +291,10 @@ class VideoReader(CameraReader):
         i = self._check(int(i))
         if self._cache[0] == i:
             return self._cache[1]
+        return self._decode(i)
+
+    def _decode(self, i: int) -> np.ndarray:
+        """Frame ``i`` decoded (seeking only if the decoder is elsewhere), and cached."""
         frame = self._grab(i)
         if frame is None:
             raise self._bad(i, "cannot decode the frame")
@@ -311,7 +315,9 @@ class VideoReader(CameraReader):
         targets, out = set(want), []
         for i in range(self._next, want[-1] + 1):
             if i in targets:
-                out.append(self.read(i))
+                # decoded, not taken from the cache: that would leave the decoder where it
+                # is, and every later frame would come one early
+                out.append(self._decode(i))
             elif not self._cap.grab():
                 raise self._bad(i, "cannot decode the frame")
             else:

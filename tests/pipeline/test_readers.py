@@ -34,6 +34,23 @@ def test_video_round_trip_and_sampling(tmp_path, rng):
         assert not r.random_access
 
 
+def test_video_sampling_from_the_start_after_a_read(tmp_path, rng):
+    """A sample that starts at the frame last read (here frame 0, which opening the video
+    reads) returns each frame asked for, not its predecessor: the sample rewinds the decoder
+    and must decode that frame again rather than take it from the cache."""
+    frames = _frames(rng)
+    with FrameWriter(tmp_path / "xy.avi") as w:
+        for f in frames:
+            w.write(f)
+    for first in (0, 4):
+        with VideoReader(tmp_path / "xy.avi") as r:
+            r.read(first)  # the decoder is now past the first frame asked for
+            want = [first, first + 2, first + 5, 11]
+            for i, g in zip(want, r.sample(want), strict=True):
+                np.testing.assert_array_equal(g, frames[i])
+            np.testing.assert_array_equal(r.read(first + 1), frames[first + 1])
+
+
 def test_folder_reader_keeps_16_bit(tmp_path, rng):
     frames = _frames(rng, n=5, dtype=np.uint16)
     with FrameWriter(tmp_path / "xz") as w:
