@@ -58,6 +58,7 @@ __all__ = [
     "orient_axis",
     "orient_frames",
     "sampled_wings",
+    "stroke_plane_normal",
     "wing_constrained",
     "wing_side",
 ]
@@ -494,15 +495,81 @@ def folded_lines(parts: FrameParts) -> list[tuple[np.ndarray, np.ndarray]]:
     return out
 
 
-def _line_distance(h: np.ndarray, lines, cap_mm: float = 0.6) -> np.ndarray:
+def _line_distance(h: np.ndarray, lines, cap_mm: float = 0.6,
+                   normal: np.ndarray | None = None) -> np.ndarray:
     """Summed distance (capped) of point ``h`` under each reading of :data:`_FLIPS` to the
-    folded lines, shape (4,)."""
+    folded lines, shape (4,); with a stroke plane's ``normal`` (through ``h``, in the
+    reading's body coordinates) each line's tip's distance from that plane (capped) too."""
     cost = np.zeros(len(_FLIPS))
     for tip, d in lines:
         for k, (sx, sz) in enumerate(_FLIPS):
-            r = np.array([sx, 1.0, sz]) * h - tip
+            m = np.array([sx, 1.0, sz])
+            r = m * h - tip
             cost[k] += min(float(np.linalg.norm(r - np.dot(r, d) * d)), cap_mm)
+            if normal is not None:
+                cost[k] += min(abs(float(np.dot(m * tip - h, normal))), cap_mm)
     return cost
+
+
+def stroke_plane_normal(tips: np.ndarray, hinge: np.ndarray, trim: float = 3.0,
+                        min_spread: float = 0.25) -> np.ndarray | None:
+    """Unit normal of the wings' stroke plane: the plane through ``hinge`` nearest (least
+    squares) to the wing tips.
+
+    A flapping wing's tip sweeps a band about its hinge, fixed in the body, close to one
+    plane (the stroke plane: its deviation out of it is small); seen from the hinge, the
+    tips of all frames span that plane.
+
+    Parameters
+    ----------
+    tips : numpy.ndarray, shape (n, 3)
+        Wing tips (mm, body coordinates; the right wing's mirrored, as
+        :func:`folded_lines`).
+    hinge : numpy.ndarray, shape (3,)
+    trim : float
+        Tips farther from the plane than ``trim`` × the median distance are left out of its
+        least-squares fit (a wrongly read frame's tips lie far from it).
+    min_spread : float
+        The tips must spread across the plane as well as along it: the second singular value
+        of the kept ``tips - hinge`` at least this share of the first.
+
+    Returns
+    -------
+    numpy.ndarray, shape (3,), or None
+        None when the tips are too few or do not span a plane.
+
+    Notes
+    -----
+    The wrongly read frames' tips lie in the stroke plane's mirror image, and can be a fifth
+    of them or more: a least-squares plane of all the tips can fall between the two. So the
+    plane is first chosen among those through the hinge and two of the tips (up to 40 tips
+    spread through the list, every pair) as the one with the least median distance to all
+    the tips (robust to up to half of them off it), then fitted by least squares to the
+    tips near it, twice.
+    """
+    r = np.asarray(tips, float) - hinge
+    r = r[np.isfinite(r).all(1)]
+    if len(r) < 5:
+        return None
+    sub = r[np.unique(np.linspace(0, len(r) - 1, min(len(r), 40)).round().astype(int))]
+    i, j = np.triu_indices(len(sub), 1)
+    normals = np.cross(sub[i], sub[j])
+    size = np.linalg.norm(normals, axis=1)
+    # pairs of tips well apart as seen from the hinge (20° or more) fix a plane
+    ok = size > np.sin(np.radians(20.0)) * np.linalg.norm(sub[i], axis=1) * \
+        np.linalg.norm(sub[j], axis=1)
+    if not ok.any():
+        return None
+    normals = normals[ok] / size[ok, None]
+    normal = normals[int(np.argmin(np.median(np.abs(r @ normals.T), axis=0)))]
+    for _ in range(2):
+        dist = np.abs(r @ normal)
+        keep = dist <= trim * max(float(np.median(dist)), 1e-6)
+        if keep.sum() < 5:
+            return None
+        sv, axes = np.linalg.svd(r[keep], full_matrices=False)[1:]
+        normal = axes[-1]
+    return normal if sv[1] >= min_spread * sv[0] else None
 
 
 def flip_parts(parts: FrameParts, sx: int, sz: int) -> FrameParts:
@@ -511,14 +578,21 @@ def flip_parts(parts: FrameParts, sx: int, sz: int) -> FrameParts:
 
 
 def orient_frames(parts: Sequence[FrameParts], iterations: int = 8):
-    """One reading per sampled frame such that the wings meet at one body-fixed hinge pair.
+    """One reading per sampled frame such that the wings meet at one body-fixed hinge pair
+    and sweep one body-fixed stroke plane.
 
     Wing hinges are fixed in the body, anterior of the body centroid and dorsal of it (on
     the thorax). Per frame the axis and the dorsal side are each ambiguous; the readings
     (:data:`_FLIPS`) are chosen jointly with the hinge: the hinge nearest to all wing lines
     (:func:`hullrec.track.fit_hinge`), then each frame's reading nearest to that hinge, in
-    turn. Of the four mirror-image solutions the one with the hinge anterior and dorsal is
-    taken.
+    turn. Near the stroke's reversals, with both wings ahead of the body or behind it, a
+    reading turned over can put the wings' lines as near to the hinge, and a few frames at
+    one phase of the wingbeat were read upside down or back to front; so then the tips'
+    distance from the stroke plane (:func:`stroke_plane_normal`, through the hinge, fitted
+    to all frames' tips) is added to each reading's cost, and the readings chosen again in
+    turn: a turned-over frame's reversal tips lie far from the plane, while in mid-stroke,
+    where the plane does not tell the readings apart, the lines do. Of the four
+    mirror-image solutions the one with the hinge anterior and dorsal is taken.
 
     Returns
     -------
@@ -531,40 +605,45 @@ def orient_frames(parts: Sequence[FrameParts], iterations: int = 8):
     """
     lines = [folded_lines(p) for p in parts]
     flips = [(1, 1)] * len(parts)
-    h = np.full(3, np.nan)
-    for _ in range(iterations):
-        tips, dirs = [], []
-        for ls, (sx, sz) in zip(lines, flips, strict=True):
-            m = np.array([sx, 1.0, sz])
-            tips += [m * t for t, _ in ls]
-            dirs += [m * d for _, d in ls]
-        if len(tips) < 3:
-            return flips, np.full(3, np.nan), float("nan")
-        h = fit_hinge(np.array(tips), np.array(dirs))
-        if not np.isfinite(h).all():
-            return flips, h, float("nan")
-        new = [_best_reading(h, ls, p.pin_found) if ls else f
-               for ls, f, p in zip(lines, flips, parts, strict=True)]
-        if new == flips:
-            break
-        flips = new
+    h, normal = np.full(3, np.nan), None
+    for with_plane in (False, True):
+        for _ in range(iterations):
+            tips, dirs = [], []
+            for ls, (sx, sz) in zip(lines, flips, strict=True):
+                m = np.array([sx, 1.0, sz])
+                tips += [m * t for t, _ in ls]
+                dirs += [m * d for _, d in ls]
+            if len(tips) < 3:
+                return flips, np.full(3, np.nan), float("nan")
+            h = fit_hinge(np.array(tips), np.array(dirs))
+            if not np.isfinite(h).all():
+                return flips, h, float("nan")
+            normal = stroke_plane_normal(np.array(tips), h) if with_plane else None
+            new = [_best_reading(h, ls, p.pin_found, normal) if ls else f
+                   for ls, f, p in zip(lines, flips, parts, strict=True)]
+            if new == flips:
+                break
+            flips = new
     # the mirror images of the solution: take the hinge anterior and dorsal (a pin, which is
     # dorsal, already fixed the dorsal side of its frames)
     pinned = any(p.pin_found for p in parts)
     gx, gz = (1 if h[0] >= 0 else -1), (1 if h[2] >= 0 or pinned else -1)
     flips = [(sx * gx, sz * gz) for sx, sz in flips]
     h = h * [gx, 1, gz]
+    normal = None if normal is None else normal * [gx, 1, gz]
     seen = [ls for ls in lines if ls]
-    agree = float(np.mean([_best_reading(h, ls, p.pin_found) == f
+    agree = float(np.mean([_best_reading(h, ls, p.pin_found, normal) == f
                            for ls, f, p in zip(lines, flips, parts, strict=True) if ls])) \
         if seen else float("nan")
     return flips, h, agree
 
 
-def _best_reading(h: np.ndarray, lines, pinned: bool) -> tuple[int, int]:
-    """The reading whose wings pass nearest the hinge (with a pin, the dorsal side is the
-    pin's: only the axis may turn)."""
-    cost = _line_distance(h, lines)
+def _best_reading(h: np.ndarray, lines, pinned: bool,
+                  normal: np.ndarray | None = None) -> tuple[int, int]:
+    """The reading whose wings pass nearest the hinge (and with a stroke plane's ``normal``,
+    whose tips lie nearest that plane; with a pin, the dorsal side is the pin's: only the
+    axis may turn)."""
+    cost = _line_distance(h, lines, normal=normal)
     if pinned:
         cost[[2, 3]] = np.inf
     return _FLIPS[int(np.argmin(cost))]
@@ -604,20 +683,63 @@ def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray
     return h
 
 
+#: A sampled wing whose hull tip lies nearer its hinge than this share of the median is not
+#: whole in its hull (folded against the body or the other wing, seen edge-on): it is left
+#: out of the readings and of the hinge and planform fits (:func:`sampled_wings`).
+SHORT_WING = 0.75
+
+
+def _short_wings(parts: Sequence[FrameParts], hinge: np.ndarray,
+                 share: float = SHORT_WING) -> list[FrameParts]:
+    """``parts`` (as read) with each wing whose tip lies nearer the (left, mirrored for the
+    right) ``hinge`` than ``share`` × the median of all the wings' reach marked missing."""
+    reach = {}
+    for i, p in enumerate(parts):
+        rot = body_rotation_of(p)
+        if not np.isfinite(rot).all():
+            continue
+        for key in ("a", "b"):
+            w = getattr(p, key)
+            if np.isfinite(w.tip).all():
+                tip = rot.T @ (w.tip - p.centroid)
+                reach[i, key] = float(np.linalg.norm(tip * [1, np.sign(tip[1]), 1] - hinge))
+    if not reach or not np.isfinite(hinge).all():
+        return list(parts)
+    least = share * float(np.median(list(reach.values())))
+    out = []
+    for i, p in enumerate(parts):
+        gone = {key: WingPart.missing(getattr(p, key).count) for key in ("a", "b")
+                if reach.get((i, key), np.inf) < least}
+        out.append(replace(p, **gone) if gone else p)
+    return out
+
+
 def sampled_wings(samples: list) -> dict:
     """Each side's sampled wings, read consistently (:func:`orient_frames`): a dict of
     ``"left"``/``"right"`` to lists of ``(centroid, body rotation, wing part, silhouettes)``,
     one per frame result of ``samples`` where that wing was found; what :func:`line_hinges`,
     :func:`fit_hinges` and :func:`fit_planform` work on.
 
+    A wing whose hull reaches less than :data:`SHORT_WING` of the others' median from the
+    hinge is not whole in its hull, and its line can read its frame back to front (at the
+    stroke's reversals, on the family's draws 08, 11 and 13: every one of their misread
+    sampled frames): such wings are left out, and the frames read again without them.
+
     Raises
     ------
     segment.BackgroundError
         A wing found in fewer than three frames.
     """
-    flips, _h, _agree = orient_frames([r.parts for r in samples])
-    samples = [replace(r, parts=flip_parts(r.parts, *f)) for r, f in zip(samples, flips,
-                                                                         strict=True)]
+    parts = [r.parts for r in samples]
+    flips, h, _agree = orient_frames(parts)
+    read = [flip_parts(p, *f) for p, f in zip(parts, flips, strict=True)]
+    whole = _short_wings(read, h)
+    if any(a is not b for a, b in zip(whole, read, strict=True)):
+        # the same frames, unread, without their short wings
+        whole = [flip_parts(w, *f) for w, f in zip(whole, flips, strict=True)]
+        flips = orient_frames(whole)[0]
+        read = [flip_parts(p, *f) for p, f in zip(whole, flips, strict=True)]
+    samples = [replace(r, parts=p) for r, p in zip(samples, read, strict=True)]
     per_side = {"left": [], "right": []}
     for r in samples:
         p = r.parts

@@ -8,7 +8,17 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from hullrec.parts import NAN3, FrameParts, WingPart, symmetry_normal
-from hullrec.reconstruct import _FLIPS, check_pin, flip_parts, orient_frames
+from hullrec.reconstruct import (
+    _FLIPS,
+    SHORT_WING,
+    _best_reading,
+    _short_wings,
+    check_pin,
+    flip_parts,
+    folded_lines,
+    orient_frames,
+    stroke_plane_normal,
+)
 from hullrec.track import _orient_axes
 
 
@@ -90,6 +100,82 @@ def test_orient_frames_undoes_any_reading(rng):
     assert flips == truth  # each frame read back as it was drawn
     np.testing.assert_allclose(h, hinge, atol=1e-6)
     assert agree == 1.0
+
+
+def test_the_stroke_plane_reads_the_reversals(rng):
+    """At the stroke's reversals (both wings well ahead of the body or behind it) a hull's
+    wing line can pass nearer to the hinge of the frame turned over than to its own: read by
+    the lines alone such frames come out upside down. Their tips, turned over, lie far
+    from the stroke plane the other frames' tips span, and with that plane every frame is
+    read back as drawn."""
+    hinge = np.array([0.3, 0.25, 0.3])
+    forward = np.array([1.0, 0.0, 1.0]) / np.sqrt(2)  # the stroke plane: forward-up, lateral
+    lateral = np.array([0.0, 1.0, 0.0])
+    parts, truth, reversal = [], [], []
+    for k in range(40):
+        phi = np.radians(rng.uniform(-65, 65))  # 0: wing straight out to the side
+        span = 2.4 * (np.sin(phi) * forward + np.cos(phi) * lateral)
+        tip = hinge + span + rng.normal(0, 0.03, 3)
+        p = _parts(np.eye(3), np.zeros(3), hinge, (tip, tip * [1, -1, 1]))
+        if abs(np.degrees(phi)) > 50:  # the line passes nearer the turned-over hinge
+            wings = []
+            for w in (p.a, p.b):
+                side = 1 if w.tip[1] > 0 else -1
+                h_own, h_turned = hinge * [1, side, 1], hinge * [1, side, -1]
+                through = h_own + 0.65 * (h_turned - h_own)
+                axis = (w.tip - through) / np.linalg.norm(w.tip - through)
+                wings.append(replace(w, axis=axis))
+            p = replace(p, a=wings[0], b=wings[1])
+            reversal.append(k)
+        rot = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        p = replace(p, centroid=rot @ p.centroid, axis=rot @ p.axis, sag_normal=rot @ p.sag_normal,
+                    dorsal=rot @ p.dorsal, symmetry_normal=rot @ p.symmetry_normal,
+                    a=replace(p.a, tip=rot @ p.a.tip, axis=rot @ p.a.axis, root=rot @ p.a.root),
+                    b=replace(p.b, tip=rot @ p.b.tip, axis=rot @ p.b.axis, root=rot @ p.b.root))
+        flip = _FLIPS[int(rng.integers(4))]
+        parts.append(flip_parts(p, *flip))
+        truth.append(flip)
+    assert len(reversal) >= 6
+    # the lines alone, even at the true hinge, turn the reversal frames over
+    lines_only = [_best_reading(hinge, folded_lines(flip_parts(p, *f)), False)
+                  for p, f in zip(parts, truth, strict=True)]
+    assert sum(r != (1, 1) for r in lines_only) >= len(reversal) // 2
+    flips, h, agree = orient_frames(parts)
+    assert flips == truth
+    np.testing.assert_allclose(h, hinge, atol=0.1)
+    tips = np.array([t for p, f in zip(parts, truth, strict=True)
+                     for t, _ in folded_lines(flip_parts(p, *f))])
+    normal = stroke_plane_normal(tips, hinge)
+    assert abs(normal @ np.cross(forward, lateral)) > 0.99
+    assert stroke_plane_normal(tips[:4], hinge) is None  # too few
+    line = hinge + np.outer(np.linspace(0.5, 2.5, 9), lateral)
+    assert stroke_plane_normal(line, hinge) is None  # tips along one line span no plane
+
+
+def test_a_wing_short_of_the_others_reach_is_left_out(rng):
+    """A wing whose hull tip lies well inside the others' reach from the hinge (folded
+    against the body: its line can read the frame back to front) is marked missing; the
+    others, and frames without one, are left as they were (the same objects)."""
+    hinge = np.array([0.4, 0.3, 0.3])
+    parts, short = [], set()
+    for k in range(20):
+        rot = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
+        phi = rng.uniform(-1.0, 1.0)
+        tips = []
+        for side in (1, -1):
+            reach = 2.4 if (k, side) not in ((3, 1), (8, -1), (8, 1)) else 0.6
+            tips.append(hinge * [1, side, 1] + reach * np.array([np.sin(phi), side * np.cos(phi),
+                                                                 0.0]))
+        parts.append(_parts(rot, rng.normal(0, 1, 3), hinge, tips))
+    out = _short_wings(parts, hinge)
+    for k, (p, q) in enumerate(zip(parts, out, strict=True)):
+        if k in (3, 8):
+            gone = [key for key in ("a", "b") if not np.isfinite(getattr(q, key).tip).all()]
+            assert gone == (["a"] if k == 3 else ["a", "b"])
+        else:
+            assert q is p
+    assert 0.6 / 2.4 < SHORT_WING
+    assert _short_wings(parts, np.full(3, np.nan)) == parts
 
 
 def test_a_leg_is_not_taken_for_a_pin():
