@@ -9,7 +9,8 @@ __all__ = ["ReconstructionConfig"]
 
 #: Settings for which 0 is meaningful (it turns a feature off or a limit away).
 _ZERO_ALLOWED = frozenset({"near_voxels", "min_wing_fraction", "min_wing_score",
-                           "max_gap_frames", "span_shift_mm", "hampel_sigmas"})
+                           "max_gap_frames", "span_shift_mm", "wing_hint_deg",
+                           "hampel_sigmas"})
 
 
 @dataclass(frozen=True)
@@ -61,6 +62,10 @@ class ReconstructionConfig:
     span_shift_mm : float
         The span's direction (hinge to tip) is refined on the silhouettes, the tip moving at
         most this far from the hull's (0: the hull's tip is kept).
+    wing_hint_deg : float
+        A wing whose fitted span lies more than this (degrees) from the span the previous two
+        frames predict is fitted again from the predicted one, and the better fit kept (the
+        hull's tip can be far off, at the stroke's reversals; 0: off).
     hinge_frames : int
         Sampled frames used to locate the wing hinges.
     hinge_sweep_deg : float
@@ -99,6 +104,7 @@ class ReconstructionConfig:
     tip_extension: float = 1.08
     leading_edge_fraction: float = 0.4
     span_shift_mm: float = 0.2
+    wing_hint_deg: float = 4.0
     hinge_frames: int = 32
     hinge_sweep_deg: float = 10.0
     continuity_weight: float = 10.0

@@ -57,10 +57,12 @@ __all__ = [
     "locate_fly",
     "orient_axis",
     "orient_frames",
+    "predict_span",
     "sampled_wings",
     "stroke_plane_normal",
     "wing_constrained",
     "wing_side",
+    "wing_spans",
 ]
 
 
@@ -277,7 +279,7 @@ class FrameReconstructor:
         return out
 
     def __call__(self, frames: Sequence[np.ndarray], *, prev_axis: np.ndarray | None = None,
-                 symmetry: bool = False,
+                 wing_hint: dict | None = None, symmetry: bool = False,
                  keep_hull: bool = False, keep_points: bool = False,
                  keep_silhouettes: bool = False) -> FrameResult:
         """Reconstruct one frame set (one 2D frame per camera, calibration order).
@@ -289,6 +291,10 @@ class FrameReconstructor:
             The previous frame's signed body axis: the new axis takes the sign nearest to it
             (head and tail by continuity). Without it the wing roots decide (they are anterior
             of the body centroid).
+        wing_hint : dict, optional
+            ``"left"``/``"right"`` to the wing's span (unit vector, body coordinates) that the
+            previous frames predict (:func:`predict_span`): a second start of the wing fit
+            (:meth:`fit_wings`).
         symmetry : bool
             Find the wings' plane of symmetry even when the pin gives the roll.
         keep_hull, keep_points, keep_silhouettes : bool
@@ -329,7 +335,7 @@ class FrameReconstructor:
             parts = replace(parts, **{key: WingPart.missing(getattr(parts, key).count)
                                       for key, v in zip(("a", "b"), held, strict=True)
                                       if v and not wing_constrained(v)})
-            parts = self.fit_wings(parts, full, dark)
+            parts = self.fit_wings(parts, full, dark, hint=wing_hint)
         return FrameResult(parts, status, centre, hull if keep_hull else None,
                            sil if keep_silhouettes else None, views=views, wing_views=held)
 
@@ -400,12 +406,17 @@ class FrameReconstructor:
         out = flip_parts(parts, sx, sz)
         return replace(out, axis_vote=sx * vote_x, dorsal_vote=sz * vote_z)
 
-    def fit_wings(self, parts: FrameParts, full, dark) -> FrameParts:
+    def fit_wings(self, parts: FrameParts, full, dark, hint: dict | None = None) -> FrameParts:
         """Fit each wing's rotation about its span (hinge → hull tip) to the silhouettes.
 
         With ``config.span_shift_mm`` > 0 the span's direction is refined on the silhouettes
         too (:func:`hullrec.wingfit.fit_wing`; the tip keeps the hull's distance from the
-        hinge).
+        hinge). The fit starts from the hull's tip, which can be far off (at the stroke's
+        reversals a hull puffed where the wing lies over the body or against the other wing:
+        10-30°), and then ends on a wrong pose; so where ``hint`` gives the side's span the
+        previous frames predict (body coordinates) and the fitted span lies more than
+        ``config.wing_hint_deg`` from it, the wing is fitted again from the predicted span
+        and the fit scoring better kept.
         """
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
@@ -425,10 +436,19 @@ class FrameReconstructor:
             hinge, tip = ends[key]
             # the hull's tip (its farthest voxels, averaged) falls short of the wing's end
             tip = hinge + self.wing_tip_extension * (tip - hinge)
-            moved, found = fit_wing(self.projections, full, dark, hinge, tip,
-                                    planform=self.wing_planform,
-                                    other=ends.get(other), n=2,
-                                    max_shift_mm=self.config.span_shift_mm)
+            fit = dict(planform=self.wing_planform, other=ends.get(other), n=2,
+                       max_shift_mm=self.config.span_shift_mm)
+            moved, found = fit_wing(self.projections, full, dark, hinge, tip, **fit)
+            guess = None if hint is None else hint.get(wing_side(parts, key, rot))
+            if found and guess is not None and self.config.wing_hint_deg > 0:
+                guess = rot @ np.asarray(guess, float)
+                span = (moved - hinge) / np.linalg.norm(moved - hinge)
+                if np.degrees(np.arccos(np.clip(span @ guess, -1.0, 1.0))) > \
+                        self.config.wing_hint_deg:
+                    again = fit_wing(self.projections, full, dark, hinge,
+                                     hinge + np.linalg.norm(tip - hinge) * guess, **fit)
+                    if again[1] and again[1][0][1] > found[0][1]:
+                        moved, found = again
             if found:
                 # the silhouettes set the span's direction, the hull its length
                 span = moved - hinge
@@ -438,6 +458,40 @@ class FrameReconstructor:
                 w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
             out[key] = w
         return replace(parts, a=out["a"], b=out["b"])
+
+
+def wing_spans(parts: FrameParts, hinges: dict) -> dict:
+    """Each found wing's span (unit vector from its hinge to its tip, body coordinates) by
+    side; ``{}`` without a body frame."""
+    rot = body_rotation_of(parts)
+    if not np.isfinite(rot).all():
+        return {}
+    out = {}
+    for key in ("a", "b"):
+        w = getattr(parts, key)
+        side = wing_side(parts, key, rot)
+        if side is None or not np.isfinite(w.tip).all():
+            continue
+        span = rot.T @ (w.tip - parts.centroid) - np.asarray(hinges[side], float)
+        size = np.linalg.norm(span)
+        if size > 0:
+            out[side] = span / size
+    return out
+
+
+def predict_span(before: np.ndarray | None, last: np.ndarray) -> np.ndarray:
+    """The next frame's span from the last two (unit vectors; ``before`` may be None): the
+    last turned once more by the turn from ``before`` to it (a steady sweep)."""
+    if before is None:
+        return np.asarray(last, float)
+    axis = np.cross(before, last)
+    size = float(np.linalg.norm(axis))
+    if size < 1e-9:
+        return np.asarray(last, float)
+    axis /= size
+    angle = np.arctan2(size, float(np.dot(before, last)))
+    return (np.cos(angle) * last + np.sin(angle) * np.cross(axis, last)
+            + (1 - np.cos(angle)) * np.dot(axis, last) * axis)
 
 
 def orient_axis(parts: FrameParts, prev_axis: np.ndarray | None = None) -> np.ndarray:

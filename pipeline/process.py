@@ -35,7 +35,14 @@ from tqdm import tqdm
 from calibration.io import atomic_write_text
 from hullrec.angles import body_rotation
 from hullrec.config import ReconstructionConfig
-from hullrec.reconstruct import VIEWS, FrameReconstructor, fit_reconstructor, wing_constrained
+from hullrec.reconstruct import (
+    VIEWS,
+    FrameReconstructor,
+    fit_reconstructor,
+    predict_span,
+    wing_constrained,
+    wing_spans,
+)
 from hullrec.segment import BackgroundError
 from hullrec.selfcheck import (
     SUSPECT_MOVIE_SHARE,
@@ -130,11 +137,16 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     bar = tqdm(frames, desc=movie.name, unit="frame", disable=None if progress else True,
                leave=False)
     prev = None
+    spans: dict = {}  # side -> the last two frames' spans (body coordinates), or fewer
     kept, kept_bytes = {}, 0
     for i in bar:
-        r = rec(movie.read(i), prev_axis=prev,
+        hint = {side: predict_span(s[0] if len(s) > 1 else None, s[-1])
+                for side, s in spans.items()}
+        r = rec(movie.read(i), prev_axis=prev, wing_hint=hint,
                 keep_hull=hull_dir is not None or i in template_frames, keep_silhouettes=True)
         prev = r.parts.axis if r.status in MEASURED else None
+        now = wing_spans(r.parts, rec.hinges) if r.status in MEASURED else {}
+        spans = {side: [*spans.get(side, [])[-1:], s] for side, s in now.items()}
         parts.append(r.parts)
         status.append(r.status)
         views.append(r.views or ("lost",) * n_cams)

@@ -141,7 +141,7 @@ def test_the_stroke_plane_reads_the_reversals(rng):
                   for p, f in zip(parts, truth, strict=True)]
     assert sum(r != (1, 1) for r in lines_only) >= len(reversal) // 2
     flips, h, agree = orient_frames(parts)
-    assert flips == truth
+    assert flips == truth and agree == 1.0
     np.testing.assert_allclose(h, hinge, atol=0.1)
     tips = np.array([t for p, f in zip(parts, truth, strict=True)
                      for t, _ in folded_lines(flip_parts(p, *f))])
@@ -157,7 +157,7 @@ def test_a_wing_short_of_the_others_reach_is_left_out(rng):
     against the body: its line can read the frame back to front) is marked missing; the
     others, and frames without one, are left as they were (the same objects)."""
     hinge = np.array([0.4, 0.3, 0.3])
-    parts, short = [], set()
+    parts = []
     for k in range(20):
         rot = Rotation.random(random_state=int(rng.integers(1 << 30))).as_matrix()
         phi = rng.uniform(-1.0, 1.0)

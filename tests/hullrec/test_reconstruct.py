@@ -323,3 +323,78 @@ def test_the_self_check_leaves_out_the_views_that_cut_the_body(drifting):
     assert np.nanmin(scores[compare]) > 0.8
     everything = check_movie(rec, lambda i: [f[i] for f in frames], kin, template)
     np.testing.assert_array_equal(everything[compare], scores[compare])
+
+
+def test_span_prediction_is_a_steady_sweep():
+    """predict_span turns the last span once more by the turn from the one before; with one
+    span it is that span."""
+    from hullrec.reconstruct import predict_span
+
+    axis = np.array([0.3, -0.2, 0.9]) / np.linalg.norm([0.3, -0.2, 0.9])
+    s0 = np.cross(axis, [1.0, 0, 0])
+    s0 /= np.linalg.norm(s0)
+
+    def turn(v, deg):
+        a = np.radians(deg)
+        return np.cos(a) * v + np.sin(a) * np.cross(axis, v) + (1 - np.cos(a)) * (axis @ v) * axis
+
+    np.testing.assert_allclose(predict_span(turn(s0, 7.0), turn(s0, 15.0)), turn(s0, 23.0),
+                               atol=1e-12)
+    np.testing.assert_allclose(predict_span(None, s0), s0)
+    np.testing.assert_allclose(predict_span(s0, s0), s0)
+
+
+def test_a_wing_is_fitted_again_from_the_predicted_span(rng):
+    """A hull tip 15° off the wing (as at the stroke's reversals) leaves the fit on a wrong
+    pose beyond the span search's reach; a hint near the true span (the previous frames')
+    finds the wing, which scores best; from a hint far off the better of the two fits is
+    kept; the spans read back in body coordinates (wing_spans) are the fitted ones."""
+    from calibration.synthetic import lab_rig
+    from hullrec.carve import projection_matrices
+    from hullrec.config import ReconstructionConfig
+    from hullrec.parts import NAN3, FrameParts, WingPart
+    from hullrec.reconstruct import FrameReconstructor, wing_spans
+    from hullrec.wingfit import Planform
+
+    from .test_wingfit import _silhouettes
+
+    rig = lab_rig(seed=7, size=(400, 400), mm_per_px=0.015)
+    p = projection_matrices(rig.dlt)
+    planform = Planform(0.3, 0.2, 0.6, 0.7)
+    hinge = np.array([0.3, 0.3, 0.2])
+    true = np.array([0.2, 0.95, -0.1]) / np.linalg.norm([0.2, 0.95, -0.1])
+    e1 = np.cross(true, [0.0, 0.0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    chord = np.cos(0.7) * e1 + np.sin(0.7) * np.cross(true, e1)
+    full, dark = _silhouettes(p, planform, hinge - [0.6, 1.1, 0.0], 2.4 * true, chord,
+                              (400, 400))
+    root = hinge - [0.6, 1.1, 0.0]  # the lab position of the hinge; the body at the origin
+    centroid = root - hinge
+    recon = FrameReconstructor(projections=p, R_up=np.eye(3), segmenters=(),
+                               config=ReconstructionConfig(), names=("a", "b", "c"),
+                               hinges={"left": hinge, "right": hinge * [1, -1, 1]},
+                               planform=planform, tip_extension=1.0)
+    # the hull's tip: the true span turned 15° about the chord's normal
+    normal = np.cross(true, chord)
+    a = np.radians(15.0)
+    wrong = np.cos(a) * true + np.sin(a) * np.cross(normal, true)
+    wing = WingPart(500, root + 2.4 * wrong, wrong, root, NAN3)
+    parts = FrameParts(centroid, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
+                       np.array([0, 0, 1.0]), False, 1000, 0, wing, WingPart.missing(),
+                       symmetry_normal=np.array([0, 1.0, 0]))
+
+    def error(out):
+        got = (out.a.tip - root) / np.linalg.norm(out.a.tip - root)
+        return np.degrees(np.arccos(np.clip(got @ true, -1, 1))), out.a.score
+
+    plain = recon.fit_wings(parts, full, dark)
+    near = np.cos(np.radians(2.0)) * true + np.sin(np.radians(2.0)) * np.cross(normal, true)
+    hinted = recon.fit_wings(parts, full, dark, hint={"left": near})
+    far = np.cos(-a) * true + np.sin(-a) * np.cross(normal, true)
+    far = np.cos(2 * a) * far + np.sin(2 * a) * np.cross(true, far)  # 30° off, elsewhere
+    kept = recon.fit_wings(parts, full, dark, hint={"left": far})
+    (e_plain, s_plain), (e_hint, s_hint), (_, s_kept) = map(error, (plain, hinted, kept))
+    assert e_plain > 8.0 and e_hint < 2.0 and s_hint > max(s_plain, s_kept)
+    assert s_kept >= s_plain
+    np.testing.assert_allclose(wing_spans(hinted, recon.hinges)["left"],
+                               (hinted.a.tip - root) / np.linalg.norm(hinted.a.tip - root))
