@@ -421,12 +421,13 @@ class FrameReconstructor:
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
             return parts
-        ends = {}
+        ends, sides = {}, {}
         for key in ("a", "b"):
             w = getattr(parts, key)
             side = wing_side(parts, key, rot)
             if side is not None and np.isfinite(w.tip).all():
                 ends[key] = (parts.centroid + rot @ self.hinges[side], w.tip)
+                sides[key] = side
         out = {}
         for key, other in (("a", "b"), ("b", "a")):
             w = getattr(parts, key)
@@ -439,7 +440,7 @@ class FrameReconstructor:
             fit = dict(planform=self.wing_planform, other=ends.get(other), n=2,
                        max_shift_mm=self.config.span_shift_mm)
             moved, found = fit_wing(self.projections, full, dark, hinge, tip, **fit)
-            guess = None if hint is None else hint.get(wing_side(parts, key, rot))
+            guess = None if hint is None else hint.get(sides[key])
             if found and guess is not None and self.config.wing_hint_deg > 0:
                 guess = rot @ np.asarray(guess, float)
                 span = (moved - hinge) / np.linalg.norm(moved - hinge)
@@ -460,19 +461,27 @@ class FrameReconstructor:
         return replace(parts, a=out["a"], b=out["b"])
 
 
-def wing_spans(parts: FrameParts, hinges: dict) -> dict:
-    """Each found wing's span (unit vector from its hinge to its tip, body coordinates) by
-    side; ``{}`` without a body frame."""
+def _body_tips(parts: FrameParts) -> list[tuple[str, str, np.ndarray]]:
+    """``(key, side, tip)`` of each found wing, its tip in body coordinates (mm from the
+    centroid); ``[]`` without a body frame."""
     rot = body_rotation_of(parts)
     if not np.isfinite(rot).all():
-        return {}
-    out = {}
+        return []
+    out = []
     for key in ("a", "b"):
         w = getattr(parts, key)
         side = wing_side(parts, key, rot)
-        if side is None or not np.isfinite(w.tip).all():
-            continue
-        span = rot.T @ (w.tip - parts.centroid) - np.asarray(hinges[side], float)
+        if side is not None and np.isfinite(w.tip).all():
+            out.append((key, side, rot.T @ (w.tip - parts.centroid)))
+    return out
+
+
+def wing_spans(parts: FrameParts, hinges: dict) -> dict:
+    """Each found wing's span (unit vector from its hinge to its tip, body coordinates) by
+    side; ``{}`` without a body frame."""
+    out = {}
+    for _key, side, tip in _body_tips(parts):
+        span = tip - np.asarray(hinges[side], float)
         size = np.linalg.norm(span)
         if size > 0:
             out[side] = span / size
@@ -745,18 +754,12 @@ SHORT_WING = 0.75
 
 def _short_wings(parts: Sequence[FrameParts], hinge: np.ndarray,
                  share: float = SHORT_WING) -> list[FrameParts]:
-    """``parts`` (as read) with each wing whose tip lies nearer the (left, mirrored for the
-    right) ``hinge`` than ``share`` × the median of all the wings' reach marked missing."""
-    reach = {}
-    for i, p in enumerate(parts):
-        rot = body_rotation_of(p)
-        if not np.isfinite(rot).all():
-            continue
-        for key in ("a", "b"):
-            w = getattr(p, key)
-            if np.isfinite(w.tip).all():
-                tip = rot.T @ (w.tip - p.centroid)
-                reach[i, key] = float(np.linalg.norm(tip * [1, np.sign(tip[1]), 1] - hinge))
+    """``parts`` (as read) with each wing whose tip lies nearer its hinge (``hinge`` the
+    left one, mirrored for the right) than ``share`` × the median of all the wings' reach
+    marked missing."""
+    hinges = {"left": hinge, "right": MIRROR * hinge}
+    reach = {(i, key): float(np.linalg.norm(tip - hinges[side]))
+             for i, p in enumerate(parts) for key, side, tip in _body_tips(p)}
     if not reach or not np.isfinite(hinge).all():
         return list(parts)
     least = share * float(np.median(list(reach.values())))
