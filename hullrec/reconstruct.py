@@ -461,9 +461,9 @@ class FrameReconstructor:
         return replace(parts, a=out["a"], b=out["b"])
 
 
-def _body_tips(parts: FrameParts) -> list[tuple[str, str, np.ndarray]]:
-    """``(key, side, tip)`` of each found wing, its tip in body coordinates (mm from the
-    centroid); ``[]`` without a body frame."""
+def _body_tips(parts: FrameParts) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
+    """``(key, side, tip, axis)`` of each found wing, its tip (mm from the centroid) and axis
+    in body coordinates; ``[]`` without a body frame."""
     rot = body_rotation_of(parts)
     if not np.isfinite(rot).all():
         return []
@@ -472,7 +472,7 @@ def _body_tips(parts: FrameParts) -> list[tuple[str, str, np.ndarray]]:
         w = getattr(parts, key)
         side = wing_side(parts, key, rot)
         if side is not None and np.isfinite(w.tip).all():
-            out.append((key, side, rot.T @ (w.tip - parts.centroid)))
+            out.append((key, side, rot.T @ (w.tip - parts.centroid), rot.T @ w.axis))
     return out
 
 
@@ -480,7 +480,7 @@ def wing_spans(parts: FrameParts, hinges: dict) -> dict:
     """Each found wing's span (unit vector from its hinge to its tip, body coordinates) by
     side; ``{}`` without a body frame."""
     out = {}
-    for _key, side, tip in _body_tips(parts):
+    for _key, side, tip, _axis in _body_tips(parts):
         span = tip - np.asarray(hinges[side], float)
         size = np.linalg.norm(span)
         if size > 0:
@@ -544,18 +544,9 @@ def folded_lines(parts: FrameParts) -> list[tuple[np.ndarray, np.ndarray]]:
     another reading of the frame (axis or dorsal side reversed, :data:`_FLIPS`) these
     coordinates change by ``(sx, 1, sz)`` only, whichever wing is which.
     """
-    rot = body_rotation_of(parts)
-    if not np.isfinite(rot).all():
-        return []
-    out = []
-    for key in ("a", "b"):
-        w = getattr(parts, key)
-        side = wing_side(parts, key, rot)
-        if side is None or not (np.isfinite(w.tip).all() and np.isfinite(w.axis).all()):
-            continue
-        mirror = np.array([1.0, 1.0 if side == "left" else -1.0, 1.0])
-        out.append((mirror * (rot.T @ (w.tip - parts.centroid)), mirror * (rot.T @ w.axis)))
-    return out
+    return [(m * tip, m * axis) for m, tip, axis in
+            ((np.ones(3) if side == "left" else MIRROR, tip, axis)
+             for _key, side, tip, axis in _body_tips(parts)) if np.isfinite(axis).all()]
 
 
 def _line_distance(h: np.ndarray, lines, cap_mm: float = 0.6,
@@ -759,7 +750,7 @@ def _short_wings(parts: Sequence[FrameParts], hinge: np.ndarray,
     marked missing."""
     hinges = {"left": hinge, "right": MIRROR * hinge}
     reach = {(i, key): float(np.linalg.norm(tip - hinges[side]))
-             for i, p in enumerate(parts) for key, side, tip in _body_tips(p)}
+             for i, p in enumerate(parts) for key, side, tip, _axis in _body_tips(p)}
     if not reach or not np.isfinite(hinge).all():
         return list(parts)
     least = share * float(np.median(list(reach.values())))
