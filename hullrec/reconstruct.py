@@ -791,15 +791,9 @@ def sampled_wings(samples: list) -> dict:
     per_side = {"left": [], "right": []}
     for r in samples:
         p = r.parts
-        rot = body_rotation_of(p)
-        if not np.isfinite(rot).all():
-            continue
-        for key in ("a", "b"):
-            w = getattr(p, key)
-            side = wing_side(p, key, rot)
-            if side is None or not np.isfinite(w.tip).all():
-                continue
-            per_side[side].append((p.centroid, rot, w, r.silhouettes))
+        for key, side, _tip, _axis in _body_tips(p):
+            per_side[side].append((p.centroid, body_rotation_of(p), getattr(p, key),
+                                   r.silhouettes))
     for side, items in per_side.items():
         if len(items) < 3:
             raise BackgroundError(f"the {side} wing was found in too few frames "

@@ -366,10 +366,9 @@ def test_a_wing_is_fitted_again_from_the_predicted_span(rng):
     e1 = np.cross(true, [0.0, 0.0, 1.0])
     e1 /= np.linalg.norm(e1)
     chord = np.cos(0.7) * e1 + np.sin(0.7) * np.cross(true, e1)
-    full, dark = _silhouettes(p, planform, hinge - [0.6, 1.1, 0.0], 2.4 * true, chord,
-                              (400, 400))
-    root = hinge - [0.6, 1.1, 0.0]  # the lab position of the hinge; the body at the origin
+    root = hinge - [0.6, 1.1, 0.0]  # the hinge in the lab, the body frame the lab's
     centroid = root - hinge
+    full, dark = _silhouettes(p, planform, root, 2.4 * true, chord, (400, 400))
     recon = FrameReconstructor(projections=p, R_up=np.eye(3), segmenters=(),
                                config=ReconstructionConfig(), names=("a", "b", "c"),
                                hinges={"left": hinge, "right": hinge * [1, -1, 1]},
