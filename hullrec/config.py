@@ -9,7 +9,7 @@ __all__ = ["ReconstructionConfig"]
 
 #: Settings for which 0 is meaningful (it turns a feature off or a limit away).
 _ZERO_ALLOWED = frozenset({"near_voxels", "min_wing_fraction", "min_wing_score",
-                           "max_gap_frames", "span_shift_mm", "wing_hint_deg", "mend_frames",
+                           "max_gap_frames", "span_shift_mm", "wing_hint_deg",
                            "hampel_sigmas"})
 
 
@@ -66,11 +66,6 @@ class ReconstructionConfig:
         A wing whose fitted span lies more than this (degrees) from the span the previous two
         frames predict is fitted again from the predicted one, and the better fit kept (the
         hull's tip can be far off, at the stroke's reversals; 0: off).
-    mend_frames : int
-        The same from the frames after: going back over at most this many frames, a wing
-        whose fitted span lies more than ``wing_hint_deg`` from the span the next two frames
-        predict is fitted again from that one, and the better fit kept (the first frames of
-        a movie, and runs that the previous frames led astray; 0: off).
     hinge_frames : int
         Sampled frames used to locate the wing hinges.
     hinge_sweep_deg : float
@@ -110,7 +105,6 @@ class ReconstructionConfig:
     leading_edge_fraction: float = 0.4
     span_shift_mm: float = 0.2
     wing_hint_deg: float = 4.0
-    mend_frames: int = 16
     hinge_frames: int = 32
     hinge_sweep_deg: float = 10.0
     continuity_weight: float = 10.0

@@ -28,7 +28,7 @@ from calibration import Calibration, to_z_up, triangulate
 
 from .carve import Hull, carve, pixels_per_mm, projection_matrices
 from .config import ReconstructionConfig
-from .parts import NAN3, FrameParts, WingPart, measure_parts, silhouette_axis, silhouette_pin
+from .parts import FrameParts, WingPart, measure_parts, silhouette_axis, silhouette_pin
 from .segment import (
     BackgroundError,
     Segmenter,
@@ -55,7 +55,6 @@ __all__ = [
     "folded_lines",
     "line_hinges",
     "locate_fly",
-    "mend_wings",
     "orient_axis",
     "orient_frames",
     "predict_span",
@@ -63,13 +62,9 @@ __all__ = [
     "stroke_plane_normal",
     "wing_constrained",
     "wing_side",
-    "wing_lengths",
     "wing_spans",
 ]
 
-
-#: A frame's model wing reaches within this share of the movie's median length.
-LENGTH_TOLERANCE = 0.1
 
 #: A camera's view of the body in one frame set (:func:`locate_fly`).
 VIEWS = ("full", "cut", "out", "lost")
@@ -236,13 +231,6 @@ class FrameReconstructor:
     tip_extension : float, optional
         The model wing reaches this factor times the hinge-to-hull-tip distance, measured with
         the planform by :func:`fit_planform`; default ``config.tip_extension``.
-    wing_lengths : dict of str to float, optional
-        Each model wing's hinge-to-tip length (mm) by side, measured by
-        :func:`fit_reconstructor`: the tip extension × the median hinge-to-hull-tip distance
-        of the sampled frames. The per-frame fits use it, since a frame's hull can reach far
-        short of the wing or beyond it (at the stroke's reversals, a wing over the body or
-        against the other wing: 0.8-1.3 times the median); without it the model wing reaches
-        :attr:`wing_tip_extension` × each frame's hull tip.
     """
 
     projections: np.ndarray
@@ -255,23 +243,11 @@ class FrameReconstructor:
     pin_check: dict | None = None
     planform: Planform | None = None
     tip_extension: float | None = None
-    wing_lengths: dict | None = None
 
     @property
     def wing_tip_extension(self) -> float:
         """The model wing's span over the hinge-to-hull-tip distance, in use."""
         return self.config.tip_extension if self.tip_extension is None else self.tip_extension
-
-    def model_tip(self, hinge: np.ndarray, tip: np.ndarray, side: str) -> np.ndarray:
-        """The model wing's tip (lab frame, mm) along the line from its hinge to a hull tip:
-        at the movie's wing length (:attr:`wing_lengths`), or the tip extension × the hull's
-        reach without it."""
-        reach = self.wing_tip_extension * np.linalg.norm(tip - hinge)
-        if self.wing_lengths is not None and side in self.wing_lengths:
-            median = self.wing_lengths[side]
-            reach = float(np.clip(reach, (1 - LENGTH_TOLERANCE) * median,
-                                  (1 + LENGTH_TOLERANCE) * median))
-        return hinge + reach * (tip - hinge) / np.linalg.norm(tip - hinge)
 
     @property
     def wing_planform(self) -> Planform:
@@ -367,7 +343,7 @@ class FrameReconstructor:
         """Each camera's view of each wing (parts ``a``, ``b``): ``full``, ``cut`` or ``out``.
 
         The wing is taken as its model would be drawn from the hull: from the movie's hinge
-        along the hull's tip (:meth:`model_tip`), the widest half-chord of the planform
+        to :attr:`wing_tip_extension` × the hull's tip, the widest half-chord of the planform
         (``chord_ratio`` × span × the larger of the shares ahead of and behind the span) to
         any side of that line. ``full``: all of that projects inside the image (pixel
         centres 0 … W − 1, 0 … H − 1); ``cut``: its root does (the hinge, with the same
@@ -383,7 +359,7 @@ class FrameReconstructor:
                 out.append(())
                 continue
             hinge = parts.centroid + rot @ self.hinges[side]
-            tip = self.model_tip(hinge, w.tip, side)
+            tip = hinge + self.wing_tip_extension * (w.tip - hinge)
             plan = self.wing_planform
             reach = (plan.chord_ratio * max(plan.leading_edge_fraction,
                                             1 - plan.leading_edge_fraction)
@@ -445,7 +421,13 @@ class FrameReconstructor:
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
             return parts
-        ends, sides = self._wing_ends(parts, rot)
+        ends, sides = {}, {}
+        for key in ("a", "b"):
+            w = getattr(parts, key)
+            side = wing_side(parts, key, rot)
+            if side is not None and np.isfinite(w.tip).all():
+                ends[key] = (parts.centroid + rot @ self.hinges[side], w.tip)
+                sides[key] = side
         out = {}
         for key, other in (("a", "b"), ("b", "a")):
             w = getattr(parts, key)
@@ -454,91 +436,29 @@ class FrameReconstructor:
                 continue
             hinge, tip = ends[key]
             # the hull's tip (its farthest voxels, averaged) falls short of the wing's end
-            tip = self.model_tip(hinge, tip, sides[key])
-            moved, found = self._fit_wing(full, dark, hinge, tip, self._other(ends, sides, other))
+            tip = hinge + self.wing_tip_extension * (tip - hinge)
+            fit = dict(planform=self.wing_planform, other=ends.get(other), n=2,
+                       max_shift_mm=self.config.span_shift_mm)
+            moved, found = fit_wing(self.projections, full, dark, hinge, tip, **fit)
             guess = None if hint is None else hint.get(sides[key])
-            if found and guess is not None and self._off_hint(moved - hinge, rot @ guess):
-                again = self._fit_wing(full, dark, hinge, hinge + np.linalg.norm(tip - hinge)
-                                       * rot @ np.asarray(guess, float),
-                                       self._other(ends, sides, other))
-                if again[1] and again[1][0][1] > found[0][1]:
-                    moved, found = again
-            out[key] = _fitted(w, hinge, moved, found)
+            if found and guess is not None and self.config.wing_hint_deg > 0:
+                guess = rot @ np.asarray(guess, float)
+                span = (moved - hinge) / np.linalg.norm(moved - hinge)
+                if np.degrees(np.arccos(np.clip(span @ guess, -1.0, 1.0))) > \
+                        self.config.wing_hint_deg:
+                    again = fit_wing(self.projections, full, dark, hinge,
+                                     hinge + np.linalg.norm(tip - hinge) * guess, **fit)
+                    if again[1] and again[1][0][1] > found[0][1]:
+                        moved, found = again
+            if found:
+                # the silhouettes set the span's direction, the hull its length
+                span = moved - hinge
+                w = replace(w, tip=hinge + np.linalg.norm(w.tip - hinge) * span
+                            / np.linalg.norm(span), chord=found[0][0], score=found[0][1])
+            if len(found) > 1:
+                w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
+            out[key] = w
         return replace(parts, a=out["a"], b=out["b"])
-
-    def refit_wing(self, parts: FrameParts, full, dark, side: str,
-                   span: np.ndarray) -> FrameParts | None:
-        """The frame's parts with its ``side`` wing fitted again from ``span`` (unit vector,
-        body coordinates), where its fitted span lies more than ``config.wing_hint_deg``
-        from that one and the new fit scores better; None otherwise (the parts as they are).
-
-        The other wing, as fitted, keeps its pixels out of this one's fit. This is how a wing
-        is mended from the frames that follow it (:func:`mend_wings`).
-        """
-        rot = body_rotation_of(parts)
-        if not np.isfinite(rot).all() or self.config.wing_hint_deg <= 0:
-            return None
-        ends, sides = self._wing_ends(parts, rot)
-        keys = [k for k, sd in sides.items() if sd == side]
-        if not keys:
-            return None
-        key = keys[0]
-        w = getattr(parts, key)
-        hinge, tip = ends[key]
-        guess = rot @ np.asarray(span, float)
-        if not (np.isfinite(w.score) and self._off_hint(tip - hinge, guess)):
-            return None
-        start = self.model_tip(hinge, hinge + np.linalg.norm(tip - hinge) * guess, side)
-        moved, found = self._fit_wing(full, dark, hinge, start,
-                                      self._other(ends, sides, "b" if key == "a" else "a"))
-        if not found or found[0][1] <= w.score:
-            return None
-        w = replace(w, alt_chord=NAN3.copy(), alt_score=float("nan"))  # the old runner-up
-        return replace(parts, **{key: _fitted(w, hinge, moved, found)})
-
-    def _wing_ends(self, parts: FrameParts, rot: np.ndarray) -> tuple[dict, dict]:
-        """Per wing part found: its ``(hinge, tip)`` (lab frame, mm) and its side."""
-        ends, sides = {}, {}
-        for key in ("a", "b"):
-            w = getattr(parts, key)
-            side = wing_side(parts, key, rot)
-            if side is not None and np.isfinite(w.tip).all():
-                ends[key] = (parts.centroid + rot @ self.hinges[side], w.tip)
-                sides[key] = side
-        return ends, sides
-
-    def _other(self, ends: dict, sides: dict, key: str):
-        """The other wing's ``(hinge, model tip)`` for a fit (None without it)."""
-        if key not in ends:
-            return None
-        hinge, tip = ends[key]
-        return hinge, self.model_tip(hinge, tip, sides[key])
-
-    def _fit_wing(self, full, dark, hinge, tip, other):
-        """:func:`hullrec.wingfit.fit_wing` with the movie's wing model."""
-        return fit_wing(self.projections, full, dark, hinge, tip,
-                        planform=self.wing_planform, other=other, n=2,
-                        max_shift_mm=self.config.span_shift_mm)
-
-    def _off_hint(self, span: np.ndarray, guess: np.ndarray) -> bool:
-        """Whether a span (lab frame) lies more than ``config.wing_hint_deg`` from a guess."""
-        if self.config.wing_hint_deg <= 0:
-            return False
-        span = span / np.linalg.norm(span)
-        return bool(np.degrees(np.arccos(np.clip(span @ guess, -1.0, 1.0)))
-                    > self.config.wing_hint_deg)
-
-
-def _fitted(w: WingPart, hinge: np.ndarray, moved: np.ndarray, found: list) -> WingPart:
-    """A wing part with a silhouette fit's span, chord and score (and its runner-up): the
-    silhouettes set the span's direction, the hull its length."""
-    if found:
-        span = moved - hinge
-        w = replace(w, tip=hinge + np.linalg.norm(w.tip - hinge) * span / np.linalg.norm(span),
-                    chord=found[0][0], score=found[0][1])
-    if len(found) > 1:
-        w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
-    return w
 
 
 def _body_tips(parts: FrameParts) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
@@ -565,46 +485,6 @@ def wing_spans(parts: FrameParts, hinges: dict) -> dict:
         size = np.linalg.norm(span)
         if size > 0:
             out[side] = span / size
-    return out
-
-
-def mend_wings(recon: FrameReconstructor, parts: Sequence[FrameParts],
-               masks: Sequence[tuple]) -> list[FrameParts]:
-    """Mend consecutive frames' wings from the frames after them.
-
-    Each frame's wing is fitted from the span the previous two frames predict
-    (:meth:`FrameReconstructor.fit_wings`), which cannot help the first frames of a movie,
-    nor a run of frames once the frames before it went wrong. Here, per side, from the
-    third-newest frame back: where a frame's fitted span lies more than
-    ``config.wing_hint_deg`` from the span its next two frames predict, the wing is fitted
-    again from that prediction (:meth:`FrameReconstructor.refit_wing`); if the new fit
-    scores better it is kept and the walk goes on to the frame before, otherwise it stops
-    there. The newest two frames are left as they are.
-
-    Parameters
-    ----------
-    recon : FrameReconstructor
-        With its hinges.
-    parts : sequence of FrameParts
-        Consecutive frames, oldest first, all measured.
-    masks : sequence of (full, dark)
-        Each frame's silhouettes (sequences of (H, W) masks, one per camera).
-
-    Returns
-    -------
-    list of FrameParts
-        The parts, mended.
-    """
-    out = list(parts)
-    for side in ("left", "right"):
-        for j in range(len(out) - 3, -1, -1):
-            nxt, after = (wing_spans(out[k], recon.hinges).get(side) for k in (j + 1, j + 2))
-            if nxt is None or after is None:
-                break
-            mended = recon.refit_wing(out[j], *masks[j], side, predict_span(after, nxt))
-            if mended is None:
-                break
-            out[j] = mended
     return out
 
 
@@ -1123,21 +1003,7 @@ def fit_reconstructor(calibration: Calibration, samples: Sequence[Sequence[np.nd
     recon = replace(recon, planform=planform, tip_extension=ext)
     recon = replace(recon, hinges=fit_hinges(recon, wings, start=start))
     planform, ext, _ = fit_planform(recon, wings, recon.hinges, start=(planform, ext))
-    return replace(recon, planform=planform, tip_extension=ext,
-                   wing_lengths=wing_lengths(wings, recon.hinges, ext))
-
-
-def wing_lengths(wings: dict, hinges: dict, extension: float) -> dict:
-    """Each side's model wing length (mm): ``extension`` × the median distance from the hinge
-    (body coordinates) to the hull's tip over the sampled frames (``wings`` from
-    :func:`sampled_wings`)."""
-    out = {}
-    for side, items in wings.items():
-        reach = [np.linalg.norm(w.tip - (c + rot @ np.asarray(hinges[side], float)))
-                 for c, rot, w, _ in items]
-        if reach:
-            out[side] = float(extension * np.median(reach))
-    return out
+    return replace(recon, planform=planform, tip_extension=ext)
 
 
 def check_pin(parts: Sequence[FrameParts], max_angle_deg: float = 10.0,

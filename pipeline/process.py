@@ -39,7 +39,6 @@ from hullrec.reconstruct import (
     VIEWS,
     FrameReconstructor,
     fit_reconstructor,
-    mend_wings,
     predict_span,
     wing_constrained,
     wing_spans,
@@ -139,7 +138,6 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
                leave=False)
     prev = None
     spans: dict = {}  # side -> the last two frames' spans (body coordinates), or fewer
-    recent: dict = {}  # the last measured frames in a row: index -> (full, dark) masks
     kept, kept_bytes = {}, 0
     for i in bar:
         hint = {side: predict_span(s[0] if len(s) > 1 else None, s[-1])
@@ -150,7 +148,6 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
         now = wing_spans(r.parts, rec.hinges) if r.status in MEASURED else {}
         spans = {side: [*spans.get(side, [])[-1:], s] for side, s in now.items()}
         parts.append(r.parts)
-        recent = _mend(rec, parts, recent, i, r)
         status.append(r.status)
         views.append(r.views or ("lost",) * n_cams)
         wing_views.append(r.wing_views)
@@ -176,20 +173,6 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     t3 = time.perf_counter()
     return (kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1, "self_check": t3 - t2},
             template)
-
-
-def _mend(rec: FrameReconstructor, parts: list, recent: dict, i: int, r) -> dict:
-    """Mend the wings of the frames before frame ``i`` from it (:func:`mend_wings`, over
-    ``config.mend_frames``), in ``parts``; returns the new run of recent frames' masks."""
-    limit = rec.config.mend_frames
-    if limit < 3 or r.status not in MEASURED or r.silhouettes is None or rec.hinges is None:
-        return {}
-    recent = {k: m for k, m in recent.items() if k >= i - limit + 1}
-    recent[i] = ([s.full for s in r.silhouettes], [s.dark for s in r.silhouettes])
-    run = sorted(recent)
-    if len(run) >= 3:
-        parts[run[0]:i + 1] = mend_wings(rec, parts[run[0]:i + 1], [recent[k] for k in run])
-    return recent
 
 
 #: Frame statuses whose parts were measured.
@@ -565,8 +548,6 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                 "wing_span_mm": {k: round(v, 4) for k, v in kin.span_mm.items()},
                 "wing_planform": {**rec.wing_planform.to_dict(),
                                   "tip_extension": round(rec.wing_tip_extension, 4)},
-                "wing_model_length_mm": {k: round(v, 4)
-                                         for k, v in (rec.wing_lengths or {}).items()},
                 "segmentation": {nm: s.to_dict() for nm, s in zip(rec.names, rec.segmenters,
                                                                   strict=True)},
                 "settings": cfg.to_dict(),

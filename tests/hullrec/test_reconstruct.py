@@ -344,67 +344,47 @@ def test_span_prediction_is_a_steady_sweep():
     np.testing.assert_allclose(predict_span(s0, s0), s0)
 
 
-def _one_wing_scene(seed: int = 7):
-    """Three cameras, a movie reconstructor with hinges and a planform, and a function giving
-    one frame of a single left wing at a span and chord: its silhouettes and its parts, as
-    the hull would give them with the tip turned 15° off (about the chord's normal) as at
-    the stroke's reversals. The body frame is the lab's."""
-    from calibration.synthetic import lab_rig
-    from hullrec.carve import projection_matrices
-    from hullrec.config import ReconstructionConfig
-    from hullrec.parts import NAN3, FrameParts, WingPart
-    from hullrec.reconstruct import FrameReconstructor
-    from hullrec.wingfit import Planform
-
-    from .test_wingfit import _silhouettes
-
-    rig = lab_rig(seed=seed, size=(400, 400), mm_per_px=0.015)
-    p = projection_matrices(rig.dlt)
-    planform = Planform(0.3, 0.2, 0.6, 0.7)
-    hinge = np.array([0.3, 0.3, 0.2])
-    root = hinge - [0.6, 1.1, 0.0]  # the hinge in the lab
-    recon = FrameReconstructor(projections=p, R_up=np.eye(3), segmenters=(),
-                               config=ReconstructionConfig(), names=("a", "b", "c"),
-                               hinges={"left": hinge, "right": hinge * [1, -1, 1]},
-                               planform=planform, tip_extension=1.0)
-
-    def frame(true, chord, off_deg=15.0):
-        full, dark = _silhouettes(p, planform, root, 2.4 * true, chord, (400, 400))
-        normal = np.cross(true, chord)
-        a = np.radians(off_deg)
-        wrong = np.cos(a) * true + np.sin(a) * np.cross(normal, true)
-        wing = WingPart(500, root + 2.4 * wrong, wrong, root, NAN3)
-        parts = FrameParts(root - hinge, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
-                           np.array([0, 0, 1.0]), False, 1000, 0, wing, WingPart.missing(),
-                           symmetry_normal=np.array([0, 1.0, 0]))
-        return parts, full, dark
-
-    return recon, root, frame
-
-
-def _span_error(parts, root, true) -> float:
-    got = (parts.a.tip - root) / np.linalg.norm(parts.a.tip - root)
-    return float(np.degrees(np.arccos(np.clip(got @ true, -1, 1))))
-
-
 def test_a_wing_is_fitted_again_from_the_predicted_span(rng):
     """A hull tip 15° off the wing (as at the stroke's reversals) leaves the fit on a wrong
     pose beyond the span search's reach; a hint near the true span (the previous frames')
     finds the wing, which scores best; from a hint far off the better of the two fits is
     kept; the spans read back in body coordinates (wing_spans) are the fitted ones."""
-    from hullrec.reconstruct import wing_spans
+    from calibration.synthetic import lab_rig
+    from hullrec.carve import projection_matrices
+    from hullrec.config import ReconstructionConfig
+    from hullrec.parts import NAN3, FrameParts, WingPart
+    from hullrec.reconstruct import FrameReconstructor, wing_spans
+    from hullrec.wingfit import Planform
 
-    recon, root, frame = _one_wing_scene()
+    from .test_wingfit import _silhouettes
+
+    rig = lab_rig(seed=7, size=(400, 400), mm_per_px=0.015)
+    p = projection_matrices(rig.dlt)
+    planform = Planform(0.3, 0.2, 0.6, 0.7)
+    hinge = np.array([0.3, 0.3, 0.2])
     true = np.array([0.2, 0.95, -0.1]) / np.linalg.norm([0.2, 0.95, -0.1])
     e1 = np.cross(true, [0.0, 0.0, 1.0])
     e1 /= np.linalg.norm(e1)
     chord = np.cos(0.7) * e1 + np.sin(0.7) * np.cross(true, e1)
-    parts, full, dark = frame(true, chord)
+    root = hinge - [0.6, 1.1, 0.0]  # the hinge in the lab, the body frame the lab's
+    centroid = root - hinge
+    full, dark = _silhouettes(p, planform, root, 2.4 * true, chord, (400, 400))
+    recon = FrameReconstructor(projections=p, R_up=np.eye(3), segmenters=(),
+                               config=ReconstructionConfig(), names=("a", "b", "c"),
+                               hinges={"left": hinge, "right": hinge * [1, -1, 1]},
+                               planform=planform, tip_extension=1.0)
+    # the hull's tip: the true span turned 15° about the chord's normal
     normal = np.cross(true, chord)
     a = np.radians(15.0)
+    wrong = np.cos(a) * true + np.sin(a) * np.cross(normal, true)
+    wing = WingPart(500, root + 2.4 * wrong, wrong, root, NAN3)
+    parts = FrameParts(centroid, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
+                       np.array([0, 0, 1.0]), False, 1000, 0, wing, WingPart.missing(),
+                       symmetry_normal=np.array([0, 1.0, 0]))
 
     def error(out):
-        return _span_error(out, root, true), out.a.score
+        got = (out.a.tip - root) / np.linalg.norm(out.a.tip - root)
+        return np.degrees(np.arccos(np.clip(got @ true, -1, 1))), out.a.score
 
     plain = recon.fit_wings(parts, full, dark)
     near = np.cos(np.radians(2.0)) * true + np.sin(np.radians(2.0)) * np.cross(normal, true)
@@ -417,73 +397,3 @@ def test_a_wing_is_fitted_again_from_the_predicted_span(rng):
     assert s_kept >= s_plain
     np.testing.assert_allclose(wing_spans(hinted, recon.hinges)["left"],
                                (hinted.a.tip - root) / np.linalg.norm(hinted.a.tip - root))
-
-
-def test_wings_are_mended_from_the_frames_after_them():
-    """A steady sweep of four frames whose first two the hull's tip (15° off) led astray,
-    with nothing before them to predict from: walking back from the last two (fitted right),
-    each frame is fitted again from the span its next two predict, and both come right; the
-    last two are left as they were. A frame that agrees with its prediction ends the walk:
-    the wrong frame before it is not visited. Without hinges' side (no such wing) nothing
-    changes."""
-    from hullrec.reconstruct import mend_wings
-
-    recon, root, frame = _one_wing_scene()
-    axis = np.array([0.1, -0.3, 0.95]) / np.linalg.norm([0.1, -0.3, 0.95])
-    s0 = np.array([0.2, 0.95, -0.1]) / np.linalg.norm([0.2, 0.95, -0.1])
-    s0 -= (s0 @ axis) * axis
-    s0 /= np.linalg.norm(s0)
-
-    def turn(v, deg):
-        a = np.radians(deg)
-        return np.cos(a) * v + np.sin(a) * np.cross(axis, v) + (1 - np.cos(a)) * (axis @ v) * axis
-
-    spans = [turn(s0, 6.0 * k) for k in range(4)]
-    chords = [np.cross(axis, s) for s in spans]  # the chord along the sweep
-    frames = [frame(s, c) for s, c in zip(spans, chords, strict=True)]
-    fitted = [recon.fit_wings(p, f, d) for p, f, d in frames]
-    assert min(_span_error(fitted[k], root, spans[k]) for k in (0, 1)) > 8.0
-    # the last two frames as their forward fit (from good predecessors) would have them
-    for k in (2, 3):
-        p, f, d = frames[k]
-        fitted[k] = recon.fit_wings(p, f, d, hint={"left": spans[k]})
-        assert _span_error(fitted[k], root, spans[k]) < 2.0
-    masks = [(f, d) for _, f, d in frames]
-    mended = mend_wings(recon, fitted, masks)
-    assert max(_span_error(m, root, s) for m, s in zip(mended[:2], spans[:2], strict=True)) \
-        < 2.0
-    assert all(mended[k] is fitted[k] for k in (2, 3))
-    assert all(m.a.score > f.a.score for m, f in zip(mended[:2], fitted[:2], strict=True))
-    # frame 1 already right: the walk stops there, frame 0 stays wrong
-    stopped = mend_wings(recon, [fitted[0], *mended[1:]], masks)
-    assert stopped[0] is fitted[0] and stopped[1] is mended[1]
-    # a right wing asked for: there is none, nothing changes
-    assert recon.refit_wing(fitted[0], *masks[0], "right", spans[0]) is None
-
-
-def test_the_model_wing_keeps_near_the_movies_wing_length():
-    """wing_lengths: the tip extension × the median hinge-to-hull-tip distance of the sampled
-    frames, per side. A frame's model wing lies along its hull's tip at the tip extension ×
-    its reach, kept within LENGTH_TOLERANCE of that length (a hull cut short, or puffed
-    beyond the wing, at the reversals); without lengths, the extension alone."""
-    from hullrec.parts import NAN3, WingPart
-    from hullrec.reconstruct import LENGTH_TOLERANCE, wing_lengths
-
-    recon, _root, _frame = _one_wing_scene()
-    rot = np.eye(3)
-    reach = {"left": [2.0, 2.2, 2.1, 1.2, 2.15], "right": [2.3, 2.4, 3.5]}
-    wings = {side: [(np.zeros(3), rot,
-                     WingPart(100, recon.hinges[side] + r * np.array([0.0, 0.6, 0.8]),
-                              NAN3, NAN3, NAN3), None) for r in rs]
-             for side, rs in reach.items()}
-    lengths = wing_lengths(wings, recon.hinges, 1.1)
-    assert lengths == pytest.approx({"left": 1.1 * 2.1, "right": 1.1 * 2.4})
-    plain = replace(recon, tip_extension=1.1)
-    held = replace(plain, wing_lengths=lengths)
-    hinge, unit = np.array([1.0, 2.0, 3.0]), np.array([0.0, 0.6, 0.8])
-    for r, expect in ((2.0, 2.2), (1.0, (1 - LENGTH_TOLERANCE) * 2.31),
-                      (3.0, (1 + LENGTH_TOLERANCE) * 2.31)):
-        np.testing.assert_allclose(held.model_tip(hinge, hinge + r * unit, "left"),
-                                   hinge + expect * unit)
-        np.testing.assert_allclose(plain.model_tip(hinge, hinge + r * unit, "left"),
-                                   hinge + 1.1 * r * unit)
