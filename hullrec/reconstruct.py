@@ -421,13 +421,9 @@ class FrameReconstructor:
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
             return parts
-        ends, sides = {}, {}
-        for key in ("a", "b"):
-            w = getattr(parts, key)
-            side = wing_side(parts, key, rot)
-            if side is not None and np.isfinite(w.tip).all():
-                ends[key] = (parts.centroid + rot @ self.hinges[side], w.tip)
-                sides[key] = side
+        sides = {key: side for key, side, _tip, _axis in _body_tips(parts)}
+        ends = {key: (parts.centroid + rot @ self.hinges[side], getattr(parts, key).tip)
+                for key, side in sides.items()}
         out = {}
         for key, other in (("a", "b"), ("b", "a")):
             w = getattr(parts, key)
