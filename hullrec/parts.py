@@ -30,11 +30,11 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .carve import Hull
+from .carve import Hull, pixels_per_mm
 from .segment import pin_pixels
 
 __all__ = ["FrameParts", "WingPart", "elongation", "measure_parts", "silhouette_axis",
-           "silhouette_pin", "symmetry_normal"]
+           "silhouette_pin", "supported_mask", "symmetry_normal"]
 
 NAN3 = np.full(3, np.nan)
 
@@ -226,7 +226,8 @@ def _chord(points: np.ndarray, root: np.ndarray, span: np.ndarray, slices: int =
     return _unit(c - np.dot(c, span) * span)
 
 
-def silhouette_axis(projections: np.ndarray, silhouettes) -> np.ndarray:
+def silhouette_axis(projections: np.ndarray, silhouettes, support: np.ndarray | None = None,
+                    voxel_mm: float = 0.0) -> np.ndarray:
     """Long body axis (unit, sign arbitrary) from the principal axes of 2D body silhouettes.
 
     Each camera's silhouette axis (the line through its centroid along its major axis)
@@ -240,6 +241,14 @@ def silhouette_axis(projections: np.ndarray, silhouettes) -> np.ndarray:
     projections : numpy.ndarray, shape (n_cams, 3, 4)
     silhouettes : sequence of hullrec.segment.Silhouettes
         Their ``body`` masks are used.
+    support : numpy.ndarray, shape (N, 3), optional
+        The body's voxel centres (lab frame, mm; the hull's voxels inside every view's body
+        mask). Each mask is then kept to the pixels within one voxel (``voxel_mm``) of their
+        projections (:func:`supported_mask`): what one view alone takes for body, such as
+        two wings overlapping along its line of sight (together as dark as the body, and as
+        wide), is not in the others' and does not turn that view's axis.
+    voxel_mm : float
+        The voxels' size (mm), with ``support``.
 
     Returns
     -------
@@ -249,6 +258,8 @@ def silhouette_axis(projections: np.ndarray, silhouettes) -> np.ndarray:
     rows = []
     for p, sil in zip(projections, silhouettes, strict=True):
         m, (r0, c0) = sil.crop("body")
+        if support is not None and len(support):
+            m = m & supported_mask(p, m.shape, (r0, c0), support, voxel_mm)
         mo = cv2.moments(m, binaryImage=True)
         if mo["m00"] < 10:
             continue
@@ -260,6 +271,41 @@ def silhouette_axis(projections: np.ndarray, silhouettes) -> np.ndarray:
     if len(rows) < 2 or np.sum(np.linalg.norm(rows, axis=1) > 0.05) < 2:
         return NAN3.copy()
     return np.linalg.svd(rows)[2][-1]
+
+
+def supported_mask(p: np.ndarray, shape: tuple[int, int], offset: tuple[int, int],
+                   points: np.ndarray, voxel_mm: float) -> np.ndarray:
+    """The pixels of a window within one voxel's reach of the projections of ``points``.
+
+    Parameters
+    ----------
+    p : numpy.ndarray, shape (3, 4)
+        The camera (lab frame, mm, to OpenCV pixels).
+    shape : (int, int)
+        The window's (rows, columns).
+    offset : (int, int)
+        Its first (row, column) in the image.
+    points : numpy.ndarray, shape (N, 3)
+        Voxel centres (lab frame, mm).
+    voxel_mm : float
+        Their size: each marks the pixels within its half diagonal (at the image scale near
+        the points, :func:`hullrec.carve.pixels_per_mm`), plus 1.5 px of rounding, of its
+        rounded projection.
+
+    Returns
+    -------
+    numpy.ndarray of uint8, shape ``shape``
+    """
+    h = points @ p[:, :3].T + p[:, 3]
+    col = np.rint(h[:, 0] / h[:, 2]).astype(np.int64) - offset[1]
+    row = np.rint(h[:, 1] / h[:, 2]).astype(np.int64) - offset[0]
+    out = np.zeros(shape, np.uint8)
+    ok = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
+    out[row[ok], col[ok]] = 1
+    reach = voxel_mm * np.sqrt(3) / 2 * pixels_per_mm(p, points.mean(0)) + 1.5
+    r = int(np.floor(reach))
+    disk = (np.hypot(*np.mgrid[-r:r + 1, -r:r + 1]) <= reach).astype(np.uint8)
+    return cv2.dilate(out, disk)
 
 
 def _plane_of_line(p: np.ndarray, centre, direction) -> np.ndarray:

@@ -45,29 +45,68 @@ def test_coarse_to_fine_matches_naive(rig):
     assert 4 / 3 * np.pi * 0.6**3 <= vol * 1.05  # a visual hull contains the solid
 
 
+def _ellipsoid(rng, n=40000):
+    """A random long axis, its prolate ellipsoid's samples (1.2 × 0.4 × 0.4 mm semi-axes,
+    about the origin) and a unit vector across the axis."""
+    axis = rng.normal(size=3)
+    axis /= np.linalg.norm(axis)
+    u = rng.normal(size=(n, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    r = rng.uniform(0, 1, n) ** (1 / 3)
+    b = np.cross(axis, [0.3, 0.5, 0.8])
+    b /= np.linalg.norm(b)
+    c = np.cross(axis, b)
+    return axis, (u * r[:, None]) @ np.array([1.2 * axis, 0.4 * b, 0.4 * c]), b
+
+
+def _image(rig, pts):
+    masks = []
+    for cam in rig.cameras:
+        m = np.zeros((cam.height, cam.width), np.uint8)
+        uv = np.rint(project(cam.dlt, pts)).astype(int)
+        m[uv[:, 1], uv[:, 0]] = 1
+        masks.append(m)
+    return masks
+
+
+def _angle(a, b):
+    return np.degrees(np.arccos(min(1.0, abs(a @ b))))
+
+
 def test_silhouette_axis_of_an_ellipsoid(rig, rng):
     p = projection_matrices(rig.dlt)
     for _ in range(5):
-        axis = rng.normal(size=3)
-        axis /= np.linalg.norm(axis)
-        # prolate ellipsoid samples along ``axis``
-        u = rng.normal(size=(40000, 3))
-        u /= np.linalg.norm(u, axis=1, keepdims=True)
-        r = rng.uniform(0, 1, 40000) ** (1 / 3)
-        b = np.cross(axis, [0.3, 0.5, 0.8])
-        b /= np.linalg.norm(b)
-        c = np.cross(axis, b)
-        pts = (u * r[:, None]) @ np.array([1.2 * axis, 0.4 * b, 0.4 * c])
-        masks = []
-        for cam in rig.cameras:
-            m = np.zeros((cam.height, cam.width), np.uint8)
-            uv = np.rint(project(cam.dlt, pts)).astype(int)
-            m[uv[:, 1], uv[:, 0]] = 1
-            masks.append(m)
+        axis, pts, _ = _ellipsoid(rng)
+        sil = [Silhouettes(m, m, m) for m in _image(rig, pts)]
+        assert _angle(silhouette_axis(p, sil), axis) < 1.0
+
+
+def test_silhouette_axis_keeps_to_what_the_hull_supports(rig, rng):
+    """A dark blob beside the body in one view only (two wings overlapping along its line of
+    sight, as dark as the body there and light in the other views) turns that view's axis;
+    kept to the hull's voxels, the axis is the body's."""
+    p = projection_matrices(rig.dlt)
+    look = p[:, 2, :3] / np.linalg.norm(p[:, 2, :3], axis=1, keepdims=True)
+    turned, kept = [], []
+    for _ in range(6):
+        axis, pts, _ = _ellipsoid(rng)
+        masks = _image(rig, pts)
+        # the view most nearly along the body, where a blob weighs most; the blob a ball
+        # (0.25 mm) beside the body's front half, beside it in the other views too
+        k = int(np.argmax(np.abs(look @ axis)))
+        across = np.cross(axis, look[k])
+        across /= np.linalg.norm(across)
+        ball = _ball(0.5 * axis + 0.75 * across, 0.25)
+        masks[k] = masks[k] | _image(rig, ball)[k]
         sil = [Silhouettes(m, m, m) for m in masks]
-        est = silhouette_axis(p, sil)
-        angle = np.degrees(np.arccos(min(1.0, abs(est @ axis))))
-        assert angle < 1.0
+        hull = carve(p, masks, centre=np.zeros(3), half_size_mm=1.6, voxel_mm=0.05, levels=4,
+                     body=masks)
+        turned.append(_angle(silhouette_axis(p, sil), axis))
+        kept.append(_angle(silhouette_axis(p, sil, hull.points[hull.body], hull.voxel_mm),
+                           axis))
+    # where the blob's cone crosses the others' body cones the hull keeps a little of it
+    assert np.all(np.array(kept) < np.array(turned) / 3)
+    assert np.median(kept) < 0.5 < 2.0 < min(turned)
 
 
 def test_empty_cube_gives_empty_hull(rig):
