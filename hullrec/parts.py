@@ -30,7 +30,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .carve import Hull, pixels_per_mm
+from .carve import Hull
 from .segment import pin_pixels
 
 __all__ = ["FrameParts", "WingPart", "elongation", "measure_parts", "silhouette_axis",
@@ -288,9 +288,9 @@ def supported_mask(p: np.ndarray, shape: tuple[int, int], offset: tuple[int, int
     points : numpy.ndarray, shape (N, 3)
         Voxel centres (lab frame, mm).
     voxel_mm : float
-        Their size: each marks the pixels within its half diagonal (at the image scale near
-        the points, :func:`hullrec.carve.pixels_per_mm`), plus 1.5 px of rounding, of its
-        rounded projection.
+        Their size: each marks the pixels within its half diagonal (at the image scale at
+        the points' centre, as :func:`hullrec.carve.pixels_per_mm`), plus 1.5 px of rounding,
+        of its rounded projection.
 
     Returns
     -------
@@ -302,7 +302,10 @@ def supported_mask(p: np.ndarray, shape: tuple[int, int], offset: tuple[int, int
     out = np.zeros(shape, np.uint8)
     ok = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
     out[row[ok], col[ok]] = 1
-    reach = voxel_mm * np.sqrt(3) / 2 * pixels_per_mm(p, points.mean(0)) + 1.5
+    # the image scale at the points' centre: the projection's Jacobian there (px per mm)
+    m = p @ np.append(points.mean(0), 1.0)
+    jac = (p[:2, :3] - np.outer(m[:2] / m[2], p[2, :3])) / m[2]
+    reach = voxel_mm * np.sqrt(3) / 2 * np.linalg.norm(jac, 2) + 1.5
     r = int(np.floor(reach))
     disk = (np.hypot(*np.mgrid[-r:r + 1, -r:r + 1]) <= reach).astype(np.uint8)
     return cv2.dilate(out, disk)
