@@ -9,13 +9,12 @@ from hullrec.parts import silhouette_axis
 from hullrec.segment import Silhouettes
 
 
-def _masks(rig, inside, centre, radius):
-    """Exact silhouettes: pixels whose back-projected ray meets the solid (by sampling)."""
+def _image(rig, pts):
+    """Exact silhouettes of a solid sampled by ``pts`` (N, 3): the pixels its samples fall in."""
     out = []
     for cam in rig.cameras:
         h, w = cam.height, cam.width
         mask = np.zeros((h, w), np.uint8)
-        pts = inside(centre, radius)
         uv = project(cam.dlt, pts)
         col, row = np.rint(uv[:, 0]).astype(int), np.rint(uv[:, 1]).astype(int)
         ok = (col >= 0) & (col < w) & (row >= 0) & (row < h)
@@ -32,7 +31,7 @@ def _ball(centre, radius, step=0.01):
 
 def test_coarse_to_fine_matches_naive(rig):
     centre = np.array([0.3, -0.2, 0.1])
-    masks = _masks(rig, _ball, centre, 0.6)
+    masks = _image(rig, _ball(centre, 0.6))
     p = projection_matrices(rig.dlt)
     hull = carve(p, masks, centre=centre, half_size_mm=1.2, voxel_mm=0.05, levels=4)
     naive = carve_naive(p, masks, centre=hull.origin + (hull.shape[0] - 1) / 2 * 0.05,
@@ -46,8 +45,8 @@ def test_coarse_to_fine_matches_naive(rig):
 
 
 def _ellipsoid(rng, n=40000):
-    """A random long axis, its prolate ellipsoid's samples (1.2 × 0.4 × 0.4 mm semi-axes,
-    about the origin) and a unit vector across the axis."""
+    """A random long axis and its prolate ellipsoid's samples (1.2 × 0.4 × 0.4 mm semi-axes,
+    about the origin)."""
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)
     u = rng.normal(size=(n, 3))
@@ -56,17 +55,7 @@ def _ellipsoid(rng, n=40000):
     b = np.cross(axis, [0.3, 0.5, 0.8])
     b /= np.linalg.norm(b)
     c = np.cross(axis, b)
-    return axis, (u * r[:, None]) @ np.array([1.2 * axis, 0.4 * b, 0.4 * c]), b
-
-
-def _image(rig, pts):
-    masks = []
-    for cam in rig.cameras:
-        m = np.zeros((cam.height, cam.width), np.uint8)
-        uv = np.rint(project(cam.dlt, pts)).astype(int)
-        m[uv[:, 1], uv[:, 0]] = 1
-        masks.append(m)
-    return masks
+    return axis, (u * r[:, None]) @ np.array([1.2 * axis, 0.4 * b, 0.4 * c])
 
 
 def _angle(a, b):
@@ -76,7 +65,7 @@ def _angle(a, b):
 def test_silhouette_axis_of_an_ellipsoid(rig, rng):
     p = projection_matrices(rig.dlt)
     for _ in range(5):
-        axis, pts, _ = _ellipsoid(rng)
+        axis, pts = _ellipsoid(rng)
         sil = [Silhouettes(m, m, m) for m in _image(rig, pts)]
         assert _angle(silhouette_axis(p, sil), axis) < 1.0
 
@@ -89,7 +78,7 @@ def test_silhouette_axis_keeps_to_what_the_hull_supports(rig, rng):
     look = p[:, 2, :3] / np.linalg.norm(p[:, 2, :3], axis=1, keepdims=True)
     turned, kept = [], []
     for _ in range(6):
-        axis, pts, _ = _ellipsoid(rng)
+        axis, pts = _ellipsoid(rng)
         masks = _image(rig, pts)
         # the view most nearly along the body, where a blob weighs most; the blob a ball
         # (0.25 mm) beside the body's front half, beside it in the other views too
@@ -119,7 +108,7 @@ def test_empty_cube_gives_empty_hull(rig):
 @pytest.mark.parametrize("levels", [1, 3, 5])
 def test_levels_do_not_change_the_result(rig, levels):
     centre = np.zeros(3)
-    masks = _masks(rig, _ball, centre, 0.4)
+    masks = _image(rig, _ball(centre, 0.4))
     p = projection_matrices(rig.dlt)
     ref = carve(p, masks, centre=centre, half_size_mm=0.8, voxel_mm=0.05, levels=1)
     hull = carve(p, masks, centre=centre, half_size_mm=0.8, voxel_mm=0.05, levels=levels)
@@ -139,7 +128,7 @@ def test_a_voxel_beyond_an_image_border_is_not_carved_by_that_camera(rig):
     with the same rule; nothing of the uncut hull is lost, and every voxel added projects
     beyond the border."""
     centre = np.array([0.3, -0.2, 0.1])
-    masks = _masks(rig, _ball, centre, 0.6)
+    masks = _image(rig, _ball(centre, 0.6))
     p = projection_matrices(rig.dlt)
     kw = {"centre": centre, "half_size_mm": 1.2, "voxel_mm": 0.05, "levels": 4}
     uncut = carve(p, masks, **kw)
@@ -165,7 +154,7 @@ def test_a_camera_whose_image_misses_the_cube_constrains_nothing(rig):
     """xy's image (20 x 20 px) far from the ball's: the hull is the other two cameras'; and a
     voxel that only one camera's image holds is not kept."""
     centre = np.array([0.3, -0.2, 0.1])
-    masks = _masks(rig, _ball, centre, 0.6)
+    masks = _image(rig, _ball(centre, 0.6))
     p = projection_matrices(rig.dlt)
     kw = {"centre": centre, "half_size_mm": 1.2, "voxel_mm": 0.05, "levels": 4}
     far = np.zeros((20, 20), np.uint8)  # xy's image: 20 x 20 px, far from the ball's image
