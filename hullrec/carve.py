@@ -77,13 +77,12 @@ def _project(p_stack: np.ndarray, x: np.ndarray) -> tuple[np.ndarray, np.ndarray
 
 
 def pixels_per_mm(p: np.ndarray, centre: np.ndarray) -> float:
-    """Largest image displacement (px) per mm of motion near ``centre`` for one camera."""
-    def uv(x):
-        h = p @ np.append(x, 1.0)
-        return h[:2] / h[2]
-    j = np.column_stack([(uv(centre + 1e-3 * e) - uv(centre - 1e-3 * e)) / 2e-3
-                         for e in np.eye(3)])
-    return float(np.linalg.norm(j, 2))
+    """Largest image displacement (px) per mm of motion near ``centre`` for one camera: the
+    largest singular value of the projection's Jacobian there (``p``: shape (3, 4), lab mm to
+    pixels; ``centre``: shape (3,), mm)."""
+    h = p @ np.append(np.asarray(centre, float), 1.0)
+    jac = (p[:2, :3] - np.outer(h[:2] / h[2], p[2, :3])) / h[2]
+    return float(np.linalg.norm(jac, 2))
 
 
 def _lookup(img: np.ndarray, u: np.ndarray, v: np.ndarray, off=(0, 0), fill=0):

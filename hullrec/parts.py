@@ -30,7 +30,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .carve import Hull
+from .carve import Hull, pixels_per_mm
 from .segment import pin_pixels
 
 __all__ = ["FrameParts", "WingPart", "elongation", "measure_parts", "silhouette_axis",
@@ -242,23 +242,28 @@ def silhouette_axis(projections: np.ndarray, silhouettes, support: np.ndarray | 
     silhouettes : sequence of hullrec.segment.Silhouettes
         Their ``body`` masks are used.
     support : numpy.ndarray, shape (N, 3), optional
-        The body's voxel centres (lab frame, mm; the hull's voxels inside every view's body
-        mask). Each mask is then kept to the pixels within one voxel (``voxel_mm``) of their
-        projections (:func:`supported_mask`): what one view alone takes for body, such as
-        two wings overlapping along its line of sight (together as dark as the body, and as
-        wide), is not in the others' and does not turn that view's axis.
+        The body's voxel centres (lab frame, mm; the hull's voxels whose centres project
+        into every view's body mask as carved, :attr:`hullrec.carve.Hull.body`). Each mask
+        is then kept to the pixels within a voxel's reach of their projections
+        (:func:`supported_mask`): what one view alone takes for body, such as two wings
+        overlapping along its line of sight (together as dark as the body, and as wide), is
+        not in the others' and does not turn that view's axis. Empty or None: the masks as
+        they are.
     voxel_mm : float
-        The voxels' size (mm), with ``support``.
+        The voxels' size (mm); needed (positive) with a non-empty ``support``.
 
     Returns
     -------
     numpy.ndarray, shape (3,)
         NaN when fewer than two views have an elongated silhouette.
     """
+    supported = support is not None and len(support) > 0
+    if supported and not voxel_mm > 0:
+        raise ValueError(f"silhouette_axis: a support needs the voxel size, got {voxel_mm}")
     rows = []
     for p, sil in zip(projections, silhouettes, strict=True):
         m, (r0, c0) = sil.crop("body")
-        if support is not None and len(support):
+        if supported:
             m = m & supported_mask(p, m.shape, (r0, c0), support, voxel_mm)
         mo = cv2.moments(m, binaryImage=True)
         if mo["m00"] < 10:
@@ -275,7 +280,7 @@ def silhouette_axis(projections: np.ndarray, silhouettes, support: np.ndarray | 
 
 def supported_mask(p: np.ndarray, shape: tuple[int, int], offset: tuple[int, int],
                    points: np.ndarray, voxel_mm: float) -> np.ndarray:
-    """The pixels of a window within one voxel's reach of the projections of ``points``.
+    """The pixels of a window within a voxel's reach of the projections of ``points``.
 
     Parameters
     ----------
@@ -286,29 +291,27 @@ def supported_mask(p: np.ndarray, shape: tuple[int, int], offset: tuple[int, int
     offset : (int, int)
         Its first (row, column) in the image.
     points : numpy.ndarray, shape (N, 3)
-        Voxel centres (lab frame, mm).
+        Voxel centres (lab frame, mm), N ≥ 1.
     voxel_mm : float
         Their size: each marks the pixels within its half diagonal (at the image scale at
-        the points' centre, as :func:`hullrec.carve.pixels_per_mm`), plus 1.5 px of rounding,
-        of its rounded projection.
+        the points' centre, :func:`hullrec.carve.pixels_per_mm`), plus 1.5 px of rounding,
+        of its rounded projection, also when that projection falls just outside the window.
 
     Returns
     -------
-    numpy.ndarray of uint8, shape ``shape``
+    numpy.ndarray of uint8 0/1, shape ``shape``
     """
-    h = points @ p[:, :3].T + p[:, 3]
-    col = np.rint(h[:, 0] / h[:, 2]).astype(np.int64) - offset[1]
-    row = np.rint(h[:, 1] / h[:, 2]).astype(np.int64) - offset[0]
-    out = np.zeros(shape, np.uint8)
-    ok = (row >= 0) & (row < shape[0]) & (col >= 0) & (col < shape[1])
-    out[row[ok], col[ok]] = 1
-    # the image scale at the points' centre: the projection's Jacobian there (px per mm)
-    m = p @ np.append(points.mean(0), 1.0)
-    jac = (p[:2, :3] - np.outer(m[:2] / m[2], p[2, :3])) / m[2]
-    reach = voxel_mm * np.sqrt(3) / 2 * np.linalg.norm(jac, 2) + 1.5
+    reach = voxel_mm * np.sqrt(3) / 2 * pixels_per_mm(p, points.mean(0)) + 1.5
     r = int(np.floor(reach))
+    h = points @ p[:, :3].T + p[:, 3]
+    # marked on the window grown by the reach on every side, dilated, then cropped
+    col = np.rint(h[:, 0] / h[:, 2]).astype(np.int64) - offset[1] + r
+    row = np.rint(h[:, 1] / h[:, 2]).astype(np.int64) - offset[0] + r
+    out = np.zeros((shape[0] + 2 * r, shape[1] + 2 * r), np.uint8)
+    ok = (row >= 0) & (row < out.shape[0]) & (col >= 0) & (col < out.shape[1])
+    out[row[ok], col[ok]] = 1
     disk = (np.hypot(*np.mgrid[-r:r + 1, -r:r + 1]) <= reach).astype(np.uint8)
-    return cv2.dilate(out, disk)
+    return cv2.dilate(out, disk)[r:r + shape[0], r:r + shape[1]]
 
 
 def _plane_of_line(p: np.ndarray, centre, direction) -> np.ndarray:

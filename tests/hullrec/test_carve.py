@@ -4,8 +4,8 @@ import numpy as np
 import pytest
 
 from calibration import project
-from hullrec.carve import carve, carve_naive, projection_matrices
-from hullrec.parts import silhouette_axis
+from hullrec.carve import carve, carve_naive, pixels_per_mm, projection_matrices
+from hullrec.parts import silhouette_axis, supported_mask
 from hullrec.segment import Silhouettes
 
 
@@ -95,7 +95,28 @@ def test_silhouette_axis_keeps_to_what_the_hull_supports(rig, rng):
                            axis))
     # where the blob's cone crosses the others' body cones the hull keeps a little of it
     assert np.all(np.array(kept) < np.array(turned) / 3)
-    assert np.median(kept) < 0.5 < 2.0 < min(turned)
+    assert np.median(kept) < 0.5
+    assert min(turned) > 2.0
+    with pytest.raises(ValueError, match="voxel size"):
+        silhouette_axis(p, sil, hull.points[hull.body])
+
+
+def test_supported_mask_in_a_window_crops_the_whole_image(rig, rng):
+    """In a window (any offset, points projecting beyond its edges too) the support is the
+    whole image's cropped; every point's pixel is marked, and nothing farther than the reach."""
+    p = projection_matrices(rig.dlt)[1]
+    points = rng.normal(scale=0.3, size=(500, 3))
+    cam = rig.cameras[1]
+    whole = supported_mask(p, (cam.height, cam.width), (0, 0), points, 0.05)
+    uv = np.rint(project(cam.dlt, points)).astype(int)
+    assert whole[uv[:, 1], uv[:, 0]].all()
+    r0, c0 = uv[:, 1].min() + 7, uv[:, 0].min() + 11   # a window that cuts the points
+    win = supported_mask(p, (60, 50), (r0, c0), points, 0.05)
+    np.testing.assert_array_equal(win, whole[r0:r0 + 60, c0:c0 + 50])
+    reach = 0.05 * np.sqrt(3) / 2 * pixels_per_mm(p, points.mean(0)) + 1.5
+    rows, cols = np.nonzero(whole)
+    gap = np.min(np.hypot(rows[:, None] - uv[None, :, 1], cols[:, None] - uv[None, :, 0]), 1)
+    assert gap.max() <= reach
 
 
 def test_empty_cube_gives_empty_hull(rig):
