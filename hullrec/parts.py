@@ -30,7 +30,7 @@ import numpy as np
 from scipy import ndimage
 from scipy.spatial import cKDTree
 
-from .carve import Hull, pixels_per_mm
+from .carve import Hull, _project, pixels_per_mm
 from .segment import pin_pixels
 
 __all__ = ["FrameParts", "WingPart", "elongation", "measure_parts", "silhouette_axis",
@@ -303,10 +303,9 @@ def supported_mask(p: np.ndarray, shape: tuple[int, int], offset: tuple[int, int
     """
     reach = voxel_mm * np.sqrt(3) / 2 * pixels_per_mm(p, points.mean(0)) + 1.5
     r = int(np.floor(reach))
-    h = points @ p[:, :3].T + p[:, 3]
     # marked on the window grown by the reach on every side, dilated, then cropped
-    col = np.rint(h[:, 0] / h[:, 2]).astype(np.int64) - offset[1] + r
-    row = np.rint(h[:, 1] / h[:, 2]).astype(np.int64) - offset[0] + r
+    u, v = _project(p, points)
+    col, row = u[0] - offset[1] + r, v[0] - offset[0] + r
     out = np.zeros((shape[0] + 2 * r, shape[1] + 2 * r), np.uint8)
     ok = (row >= 0) & (row < out.shape[0]) & (col >= 0) & (col < out.shape[1])
     out[row[ok], col[ok]] = 1
