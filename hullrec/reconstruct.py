@@ -792,7 +792,7 @@ def sampled_wings(samples: list) -> dict:
         found = {side: getattr(p, key) for key, side, _tip, _axis in _body_tips(p)}
         for side, w in found.items():
             per_side[side].append((p.centroid, body_rotation_of(p), w, r.silhouettes,
-                                   found.get("right" if side == "left" else "left")))
+                                   found.get(_OTHER[side])))
     for side, items in per_side.items():
         if len(items) < 3:
             raise BackgroundError(f"the {side} wing was found in too few frames "
