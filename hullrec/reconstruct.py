@@ -762,9 +762,9 @@ def _short_wings(parts: Sequence[FrameParts], hinge: np.ndarray,
 
 def sampled_wings(samples: list) -> dict:
     """Each side's sampled wings, read consistently (:func:`orient_frames`): a dict of
-    ``"left"``/``"right"`` to lists of ``(centroid, body rotation, wing part, silhouettes)``,
-    one per frame result of ``samples`` where that wing was found; what :func:`line_hinges`,
-    :func:`fit_hinges` and :func:`fit_planform` work on.
+    ``"left"``/``"right"`` to lists of ``(centroid, body rotation, wing part, silhouettes,
+    the other wing's part or None)``, one per frame result of ``samples`` where that wing was
+    found; what :func:`line_hinges`, :func:`fit_hinges` and :func:`fit_planform` work on.
 
     A wing whose hull reaches less than :data:`SHORT_WING` of the others' median from the
     hinge is not whole in its hull, and its line can read its frame back to front (at the
@@ -789,9 +789,10 @@ def sampled_wings(samples: list) -> dict:
     per_side = {"left": [], "right": []}
     for r in samples:
         p = r.parts
-        for key, side, _tip, _axis in _body_tips(p):
-            per_side[side].append((p.centroid, body_rotation_of(p), getattr(p, key),
-                                   r.silhouettes))
+        found = {side: getattr(p, key) for key, side, _tip, _axis in _body_tips(p)}
+        for side, w in found.items():
+            per_side[side].append((p.centroid, body_rotation_of(p), w, r.silhouettes,
+                                   found.get(_OTHER[side])))
     for side, items in per_side.items():
         if len(items) < 3:
             raise BackgroundError(f"the {side} wing was found in too few frames "
@@ -801,20 +802,28 @@ def sampled_wings(samples: list) -> dict:
 
 def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
                 planform: Planform, extension: float | None = None, *,
-                free_span: bool = False) -> float:
+                free_span: bool = False, other_hinge: np.ndarray | None = None) -> float:
     """Mean silhouette fit of the model wing of ``planform`` from the body-fixed hinge ``h``
     to ``extension`` (default :attr:`FrameReconstructor.wing_tip_extension`) × the hull's tip,
     its rotation fitted per frame; with ``free_span`` its span's direction too, as in
-    :meth:`FrameReconstructor.fit_wings` (:func:`hullrec.wingfit.fit_wing`)."""
+    :meth:`FrameReconstructor.fit_wings` (:func:`hullrec.wingfit.fit_wing`). With
+    ``other_hinge`` (the other side's hinge, body coordinates) the pixels nearer the other
+    wing of the frame (from that hinge to its hull's tip) are not this wing's, as in the
+    per-frame fit: counted as this wing's they would favour a planform that reaches over
+    them, wherever the two wings come close (on the family's draw 04, a chord ratio of 0.32
+    against the drawn 0.22)."""
     cfg = recon.config
     ext = recon.wing_tip_extension if extension is None else extension
     total = 0.0
-    for c, rot, w, sil in items:
+    for c, rot, w, sil, w_other in items:
         hinge = c + rot @ h
         tip = hinge + ext * (w.tip - hinge)
+        other = None
+        if other_hinge is not None and w_other is not None:
+            other = (c + rot @ other_hinge, w_other.tip)
         # (fit_chord is this with the span kept)
         found = fit_wing(recon.projections, [s.full for s in sil], [s.dark for s in sil],
-                         hinge, tip, planform=planform, n=1,
+                         hinge, tip, planform=planform, other=other, n=1,
                          max_shift_mm=cfg.span_shift_mm if free_span else 0.0,
                          coarse_deg=cfg.hinge_sweep_deg, fine_deg=3.0)[1]
         total += found[0][1] if found else 0.0
@@ -823,6 +832,8 @@ def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
 
 #: Body coordinates mirrored through the fly's plane of symmetry (``y`` → ``-y``).
 MIRROR = np.array([1.0, -1.0, 1.0])
+#: Each wing side's other side.
+_OTHER = {"left": "right", "right": "left"}
 
 
 def line_hinges(wings: dict) -> dict:
@@ -831,11 +842,11 @@ def line_hinges(wings: dict) -> dict:
     :func:`sampled_wings`): the start of :func:`fit_hinges`."""
     out = {}
     for side, items in wings.items():
-        tips = np.array([rot.T @ (w.tip - c) for c, rot, w, _ in items])
-        dirs = np.array([rot.T @ w.axis for c, rot, w, _ in items])
+        tips = np.array([rot.T @ (w.tip - c) for c, rot, w, *_ in items])
+        dirs = np.array([rot.T @ w.axis for c, rot, w, *_ in items])
         h0 = fit_hinge(tips, dirs)
         if not np.isfinite(h0).all():
-            h0 = np.median([rot.T @ (w.root - c) for c, rot, w, _ in items], axis=0)
+            h0 = np.median([rot.T @ (w.root - c) for c, rot, w, *_ in items], axis=0)
         out[side] = h0
     return out
 
@@ -856,9 +867,10 @@ def fit_hinges(recon: FrameReconstructor, wings: dict, start: dict | None = None
     h0 = 0.5 * (np.asarray(start["left"], float) + MIRROR * np.asarray(start["right"], float))
 
     def score(h):
-        return float(np.mean([_wing_score(recon, wings[side], h if side == "left" else
-                                          MIRROR * h, recon.wing_planform)
-                              for side in ("left", "right")]))
+        return float(np.mean([_wing_score(recon, wings[side], mine, recon.wing_planform,
+                                          other_hinge=theirs)
+                              for side, mine, theirs in (("left", h, MIRROR * h),
+                                                         ("right", MIRROR * h, h))]))
 
     h = _refine_hinge(h0, score, steps)
     return {"left": h, "right": MIRROR * h}
@@ -908,7 +920,8 @@ def fit_planform(recon: FrameReconstructor, wings: dict, hinges: dict, *,
         if (pf, every) not in seen:
             seen[pf, every] = float(np.mean([_wing_score(recon, items[::every], hinges[side],
                                                          Planform(*pf[:4]), pf[4],
-                                                         free_span=True)
+                                                         free_span=True,
+                                                         other_hinge=hinges[_OTHER[side]])
                                              for side, items in wings.items()]))
         return pf
 

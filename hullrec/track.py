@@ -198,9 +198,15 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
     """Outliers of a smooth series (NaN-aware), judged against its local trend.
 
     Each frame is compared with the quadratic fitted to the ``2·half_window`` frames around it
-    (not itself; not the first and last ``half_window`` frames; beside a gap, the quadratic
-    through up to ``2·half_window`` frames on one side, against twice the threshold): a frame
-    is an outlier when its residual exceeds ``sigmas`` robust SDs of all the residuals.
+    (not itself; not the first and last ``half_window`` frames): a frame is an outlier when
+    its residual exceeds ``sigmas`` robust SDs of all the residuals. Beside a gap it is
+    compared with the quadratic through the frames within ``2·half_window``, against twice
+    the threshold; where those all lie on one side, against the threshold times how much
+    farther such a one-sided extrapolation runs from the series than the two-sided fit does
+    (the ratio of their median absolute residuals over the frames that have both, at least
+    2), measured on the series itself: near a fast stroke's reversal a one-sided quadratic
+    runs several times farther off, and at twice the threshold the good frames beside a gap
+    there were taken for outliers, which widened the gap past what can be filled.
     Unlike :func:`hampel`, whose spread is that of the values in the window, this holds where
     the series moves fast (a stroke reversal). Outliers are taken one per neighbourhood (the
     largest) and the rest judged again without them, up to ``rounds`` times, so that one bad
@@ -225,14 +231,17 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
         return bad
     x = np.asarray(x, dtype=float)
 
-    def residuals(kept, half, side):
+    def residuals(kept, half, side, only=None):
         """Each frame of ``x`` less the quadratic through its neighbours in ``kept`` within
-        ``half`` frames (at least ``side`` on each side, four in all)."""
+        ``half`` frames (at least ``side`` on each side, four in all; with ``only``,
+        ``"before"`` or ``"after"``, the neighbours on that side alone)."""
         t = np.r_[np.arange(-half, 0), np.arange(1, half + 1)].astype(float)
         basis = np.stack([np.ones_like(t), t, t * t])      # (3, 2 half)
         win = np.lib.stride_tricks.sliding_window_view(
             np.pad(kept, half, constant_values=np.nan), 2 * half + 1)
         nb = np.delete(win, half, axis=1)                   # (n, 2 half) neighbours
+        if only is not None:
+            nb[:, slice(half, None) if only == "before" else slice(None, half)] = np.nan
         m = np.isfinite(nb)
         enough = (m[:, :half].sum(1) >= side) & (m[:, half:].sum(1) >= side) & \
             (m.sum(1) >= 4) & np.isfinite(x)
@@ -244,14 +253,32 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
             r[enough] = x[enough] - np.linalg.solve(a, b[..., None])[:, 0, 0]
         return r
 
-    def judged(kept):
-        """Residuals in units of the threshold: two-sided where the frame has neighbours on
-        both sides, else extrapolated from one side (a frame beside a gap, where a wing
-        being lost leaves bad frames) against twice the threshold."""
+    def two_sided(kept):
         r = residuals(kept, h, max(1, h - 1))
         # not the ends: a one-sided window leaves the cubic term of the motion in the residual
         r[:h] = r[n - h:] = np.nan
-        one = residuals(kept, 2 * h, 0) / 2
+        return r
+
+    # how much farther a one-sided extrapolation of this series runs than the two-sided fit,
+    # on the frames that have both (every frame in)
+    r_all = two_sided(x)
+    both = np.isfinite(r_all)
+    ahead = np.concatenate([residuals(x, 2 * h, 0, only)[both] for only in ("before", "after")])
+    ahead = ahead[np.isfinite(ahead)]
+    spread = float(np.median(np.abs(r_all[both]))) if both.any() else 0.0
+    scale = max(2.0, float(np.median(np.abs(ahead))) / spread) if len(ahead) and spread > 0 \
+        else 2.0
+
+    def judged(kept):
+        """Residuals in units of the threshold: two-sided where the frame has neighbours on
+        both sides, else from the wider window (a frame beside a gap, where a wing being
+        lost leaves bad frames) against twice the threshold, or ``scale`` × the threshold
+        where all its neighbours there lie on one side."""
+        r = two_sided(kept)
+        win = np.lib.stride_tricks.sliding_window_view(
+            np.pad(np.isfinite(kept), 2 * h), 4 * h + 1)
+        lone = ~win[:, :2 * h].any(1) | ~win[:, 2 * h + 1:].any(1)
+        one = residuals(kept, 2 * h, 0) / np.where(lone, scale, 2.0)
         one[:h] = one[n - h:] = np.nan
         return np.where(np.isfinite(r), r, one)
 

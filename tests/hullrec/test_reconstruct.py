@@ -2,10 +2,12 @@
 the edge of the view: each camera's view, the frame's status, the wings the images hold."""
 
 from dataclasses import replace
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
 
+from hullrec.config import ReconstructionConfig
 from hullrec.reconstruct import _refine_hinge
 
 
@@ -46,9 +48,10 @@ def test_hinges_are_one_point_mirrored(monkeypatch, rng):
     right_peak = np.array([0.33, -0.31, 0.25])
     seen = {"left": [], "right": []}
 
-    def score(recon, items, h, planform):
+    def score(recon, items, h, planform, other_hinge=None):
         side = items[0]
         seen[side].append(h.copy())
+        assert np.allclose(other_hinge, h * [1, -1, 1])  # the other wing's pixels left out
         peak = left_peak if side == "left" else right_peak
         return 1.0 - float(np.sum((h - peak) ** 2))
 
@@ -76,8 +79,9 @@ def test_planform_search_finds_the_best_fit(monkeypatch):
     calls = []
     peak = np.array([0.23, 0.13, 0.8, 0.35, 1.17])
 
-    def score(recon, items, h, planform, extension, free_span=False):
+    def score(recon, items, h, planform, extension, free_span=False, other_hinge=None):
         assert free_span  # posed as the frames are
+        assert h is None or other_hinge == hinges[{"L": "right", "R": "left"}[h]]
         calls.append((len(items), planform, extension))
         v = np.array([planform.chord_ratio, planform.leading_edge_fraction,
                       planform.base_exponent, planform.tip_exponent, extension])
@@ -88,7 +92,7 @@ def test_planform_search_finds_the_best_fit(monkeypatch):
 
     wings = {"left": list(range(8)), "right": list(range(8))}
     monkeypatch.setattr(rec, "_wing_score", score)
-    hinges = {"left": None, "right": None}
+    hinges = {"left": "L", "right": "R"}
     grid, ext, _ = rec.fit_planform(Recon(), wings, hinges, steps=())
     assert {n for n, _, _ in calls} == {4, 8}  # the grid on every other frame, then all
     assert (grid.base_exponent, grid.tip_exponent, ext) == (0.5, 0.5, 1.08)  # ellipses
@@ -103,6 +107,45 @@ def test_planform_search_finds_the_best_fit(monkeypatch):
     assert abs(again.tip_exponent - 0.35) <= 0.15 and abs(ext2 - 1.17) <= 0.03
     assert all(0.0 <= pf.leading_edge_fraction <= 0.5 and 0.2 <= pf.base_exponent <= 1.5
                and 1.0 <= e <= 1.35 for _, pf, e in calls)
+
+
+def test_wing_score_leaves_out_the_other_wing(monkeypatch):
+    """_wing_score poses each sampled wing from the body-fixed hinge and, given the other
+    side's hinge, tells the fit where the frame's other wing lies (its hinge in the lab frame
+    and its hull's tip), as the per-frame fit does; a frame without the other wing, or a
+    call without its hinge, fits the wing alone."""
+    import hullrec.reconstruct as rec
+    from hullrec.parts import WingPart
+
+    seen = []
+
+    def fit(p, full, dark, hinge, tip, *, other=None, **kw):
+        seen.append((hinge, tip, other))
+        return tip, [(np.array([0.0, 0.0, 1.0]), 0.5)]
+
+    monkeypatch.setattr(rec, "fit_wing", fit)
+
+    class Recon:
+        projections = None
+        config = ReconstructionConfig()
+        wing_tip_extension = 1.1
+
+    rot = np.array([[0.0, -1, 0], [1, 0, 0], [0, 0, 1]])  # yawed 90°
+    c = np.array([1.0, 2.0, 3.0])
+    mine = replace(WingPart.missing(10), tip=np.array([1.0, 4.0, 3.0]))
+    theirs = replace(WingPart.missing(10), tip=np.array([1.0, 0.0, 3.0]))
+    sil = [SimpleNamespace(full=None, dark=None)]
+    items = [(c, rot, mine, sil, theirs), (c, rot, mine, sil, None)]
+    h, h_other = np.array([0.5, 0.3, 0.2]), np.array([0.5, -0.3, 0.2])
+    assert rec._wing_score(Recon(), items, h, None, other_hinge=h_other) == 0.5
+    hinge = c + rot @ h
+    np.testing.assert_allclose(seen[0][0], hinge)
+    np.testing.assert_allclose(seen[0][1], hinge + 1.1 * (mine.tip - hinge))
+    np.testing.assert_allclose(seen[0][2][0], c + rot @ h_other)
+    np.testing.assert_allclose(seen[0][2][1], theirs.tip)
+    assert seen[1][2] is None
+    rec._wing_score(Recon(), items[:1], h, None)
+    assert seen[2][2] is None
 
 
 # --- a fly at the edge of the view -----------------------------------------------------------

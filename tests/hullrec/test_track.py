@@ -58,6 +58,25 @@ def test_trend_outliers_beside_a_gap(rng):
     assert set(np.flatnonzero(out)) == {103}
 
 
+def test_trend_outliers_spare_good_frames_beside_a_gap_at_a_reversal(rng):
+    # a stroke with sharp reversals (a smoothed triangle, as fly strokes are) and a gap just
+    # after a reversal: frames whose neighbours lie on one side only are extrapolated, which
+    # near a reversal runs several times farther off than a two-sided fit; the good frames
+    # beside the gap stay (at twice the threshold 23 of these 60 were taken), a bad one is
+    # still found
+    t = np.arange(200)
+    w = 2 * np.pi * 250 * t / 8000
+    beside, false_alarms = [128, 130, 137], 0
+    for _ in range(20):
+        x = 90 + 80 * np.arcsin(0.9 * np.cos(w)) / np.arcsin(0.9) + rng.normal(0, 0.5, len(t))
+        x[129] = np.nan  # the reversal at frame 128
+        x[131:137] = np.nan
+        false_alarms += int(trend_outliers(x, 3, 4.0)[beside].sum())
+        x[137] += 30.0
+        assert trend_outliers(x, 3, 4.0)[137]
+    assert false_alarms <= 6
+
+
 def test_trend_outliers_spare_a_clean_series(rng):
     t = np.arange(400)
     x = 75 * np.sin(2 * np.pi * 250 * t / 8000) + rng.normal(0, 0.5, len(t))
