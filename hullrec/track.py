@@ -509,7 +509,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     centre = np.where(swap[:, None], pos, centroid)
     # 4. hinges in body coordinates
     rt = np.transpose(frame, (0, 2, 1))
-    found, span_mm, wing_angle = {}, {}, {}
+    found, span_mm, wing_angle, phi_clean = {}, {}, {}, {}
+    bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
     r_sp = stroke_plane_rotation(np.where(body_ok[:, None, None], frame, np.eye(3)), beta)
     for side in ("left", "right"):
         w = wing[side]
@@ -542,7 +543,14 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
             etas.append(np.where(fin, np.where(eta < 0, eta + np.pi, eta), np.nan))
         cand = np.column_stack(etas)
         score = np.column_stack([w["score"], w["alt_score"]])
-        prior = leading_edge_prior(cand, np.where(ok, phi, np.nan), cfg.leading_edge_weight)
+        # the stroke is cleaned here, before the pitch is chosen: the prior reads its rate, and
+        # one stroke outlier at a reversal turns that rate round and with it the prior on a
+        # correct candidate. It lives in the wing's sweep, [-90°, 270°): a wing cannot point
+        # across the body to the other side, so read there it is continuous and needs no
+        # unwrapping (which across a gap in a fast stroke cannot tell which way it went round)
+        phi = _sweep(np.where(ok, phi, np.nan))
+        phi_clean[side] = _clean(phi, cfg, fps, "savgol", window=bw, trend=True)
+        prior = leading_edge_prior(cand, phi_clean[side][0], cfg.leading_edge_weight)
         pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight, prior=prior,
                                     jump=cfg.jump_weight, curvature=cfg.curvature_weight,
                                     max_gap=cfg.max_gap_frames)
@@ -550,22 +558,18 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
         wing[side]["ok"] = ok
 
-    # 5. cleaning (the body's was done above)
-    bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
+    # 5. cleaning (the body's was done above; the stroke's in step 4)
     wings_out = {}
     for side in ("left", "right"):
-        phi, theta, eta = wing_angle[side]
-        # the stroke lives in the wing's sweep, [-90°, 270°): a wing cannot point across the
-        # body to the other side, so read there it is continuous and needs no unwrapping
-        # (which across a gap in a fast stroke cannot tell which way the wing went round)
-        phi = _sweep(phi)
-        res, fl = [], np.zeros(n, bool)
-        # stroke and deviation are smooth through the reversals; the pitch turns too fast
-        # there for a local quadratic, and its outliers are the Viterbi's business
-        for a, trend, turn in ((phi, True, False), (theta, True, False), (eta, False, True)):
+        _, theta, eta = wing_angle[side]
+        x, fl = phi_clean[side]
+        res = [x]
+        # deviation is smooth through the reversals; the pitch turns too fast there for a
+        # local quadratic, and its outliers are the Viterbi's business
+        for a, trend, turn in ((theta, True, False), (eta, False, True)):
             x, f = _clean(a, cfg, fps, "savgol", window=bw, trend=trend, periodic=turn)
             res.append(x)
-            fl |= f
+            fl = fl | f
         wings_out[side] = tuple(res)
         missing = ~np.isfinite(res[0])
         # not measured, or an outlier: interpolated either way

@@ -218,6 +218,32 @@ def test_track_recovers_the_angles(rng):
     np.testing.assert_allclose(k2.hinges["left"], hinge["left"], atol=1e-6)
 
 
+def test_a_stroke_outlier_at_a_reversal_does_not_turn_the_leading_edge_prior(rng):
+    """Two frames just after a reversal whose tips read 40° past it, while the mirror-image
+    rotation fits a hair better there: the pitch follows the true rotation, because the
+    leading-edge prior reads the cleaned stroke (the raw one turns round at the outliers and
+    the prior then favours the mirror)."""
+    parts, (yaw, pitch, roll, phi, eta), hinge = _parts(160, rng)
+    turn = 40  # a dorsal reversal: phi peaks there, and falls after it
+    for k in range(turn + 1, turn + 7):
+        r = body_rotation(yaw, pitch[k], roll)
+        rsp = stroke_plane_rotation(r, np.pi / 4)
+        wings = {}
+        for key, side in (("a", "left"), ("b", "right")):
+            w = getattr(parts[k], key)
+            _, mirror = wing_vectors(phi[k], 0.0, np.pi - eta[k], rsp, side)
+            w = replace(w, alt_chord=mirror, alt_score=w.score + 0.05)
+            if k - turn in (2, 3):
+                s, _ = wing_vectors(phi[k] + np.radians(40), 0.0, eta[k], rsp, side)
+                w = replace(w, tip=parts[k].centroid + r @ hinge[side] + 2.4 * s, axis=s)
+            wings[key] = w
+        parts[k] = replace(parts[k], **wings)
+    k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
+    for side in ("left", "right"):
+        err = np.degrees(np.abs(k.wings[side][2] - eta))[turn - 2:turn + 10]
+        assert err.max() < 5.0
+
+
 def test_track_gaps_and_missing_frames(rng):
     parts, _, hinge = _parts(160, rng)
     for i in (50, 51, 52):
