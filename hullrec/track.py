@@ -54,6 +54,7 @@ from .parts import FrameParts
 __all__ = [
     "Kinematics",
     "choose_by_continuity",
+    "direction_outliers",
     "fit_hinge",
     "hampel",
     "leading_edge_prior",
@@ -92,6 +93,10 @@ class Kinematics:
     views : numpy.ndarray of str, shape (n, n_cams), optional
         Each camera's view of the body per frame (:data:`hullrec.reconstruct.VIEWS`), as the
         pipeline found it; None when not recorded.
+    turned : numpy.ndarray of bool, shape (n,), optional
+        Frames whose own dorsal side left the frames around it (:func:`direction_outliers`):
+        their roll is interpolated, and their wings were read about hinges that frame's
+        own body frame placed (the pipeline reads them again in the tracked one).
     """
 
     position: np.ndarray
@@ -106,6 +111,7 @@ class Kinematics:
     filled: dict
     agreement: np.ndarray | None = None
     views: np.ndarray | None = None
+    turned: np.ndarray | None = None
 
 
 def _stack(parts: Sequence[FrameParts], get) -> np.ndarray:
@@ -191,6 +197,43 @@ def hampel(x: np.ndarray, half_window: int, sigmas: float,
         mad = 1.4826 * np.nanmedian(np.abs(win - med[:, None]), axis=1)
     with np.errstate(invalid="ignore"):
         return np.abs(x - med) > sigmas * np.maximum(mad, min_sd) + 1e-12
+
+
+def direction_outliers(v: np.ndarray, half_window: int, sigmas: float,
+                       min_sd_deg: float = 1.0) -> np.ndarray:
+    """Frames whose unit vector leaves the frames around it.
+
+    Each vector's angle from the median direction of the ``2·half_window + 1`` frames around
+    it (componentwise median, normalised: a run of bad frames shorter than ``half_window``
+    does not move it); the outliers lie more than ``sigmas`` robust SDs of that angle, over
+    the series, above its median (the SD taken as at least ``min_sd_deg``).
+
+    Parameters
+    ----------
+    v : numpy.ndarray, shape (n, 3)
+        Unit vectors, NaN where unknown.
+    half_window : int
+    sigmas : float
+
+    Returns
+    -------
+    numpy.ndarray of bool, shape (n,)
+    """
+    n = len(v)
+    if n < 3:
+        return np.zeros(n, bool)
+    pad = np.pad(v, ((half_window, half_window), (0, 0)), constant_values=np.nan)
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half_window + 1, axis=0)
+    with warnings.catch_warnings(), np.errstate(all="ignore"):
+        warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN windows
+        ref = _unit(np.nanmedian(win, axis=-1))
+        angle = np.degrees(np.arccos(np.clip(np.sum(v * ref, 1), -1.0, 1.0)))
+    fin = np.isfinite(angle)
+    if fin.sum() < 3:
+        return np.zeros(n, bool)
+    med = float(np.median(angle[fin]))
+    sd = max(1.4826 * float(np.median(np.abs(angle[fin] - med))), min_sd_deg)
+    return fin & (np.where(fin, angle, 0.0) > med + sigmas * sd)
 
 
 def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
@@ -368,9 +411,11 @@ def _unit(v):
         return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
-def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False):
-    """Hampel (and with ``trend`` :func:`trend_outliers`), fill, smooth one series; returns
-    (x, filled mask). A ``periodic`` series (an angle, radians) is
+def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
+           smooth=True):
+    """Hampel (and with ``trend`` :func:`trend_outliers`), fill, smooth (unless not
+    ``smooth``) one series; returns (x, filled mask). A ``periodic`` series (an angle,
+    radians) is
     unwrapped before, and again once its outliers are out: an outlier half a turn off shifts
     the unwrapping of every later frame by a turn, and a gap filled across such a shift would
     sweep a full turn."""
@@ -382,7 +427,8 @@ def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False)
     if periodic:
         x = unwrap_robust(x)
     x, filled = _fill(x, cfg.max_gap_frames)
-    x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
+    if smooth:
+        x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
     return x, filled
 
 
@@ -480,10 +526,16 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     # Smooth the body frame's axes rather than Euler angles: yaw and roll swing by 180° as the
     # pitch nears ±90°, which no filter of the angles themselves can follow.
     out_body = []
+    # a frame whose own dorsal side leaves the frames around it is a reading gone wrong (no
+    # pin: a wing lost from the hull breaks the wings' symmetry), not a roll: its dorsal side
+    # is left out and interpolated
+    turned = direction_outliers(np.where((body_ok & ~odd)[:, None], zb, np.nan),
+                                2 * cfg.max_gap_frames, cfg.hampel_sigmas)
     ok3 = (body_ok & ~odd)[:, None]
+    ok3z = (body_ok & ~odd & ~turned)[:, None]
     series = [np.where(odd[:, None], np.nan, centroid)[:, k] for k in range(3)] + \
         [np.where(ok3, xb, np.nan)[:, k] for k in range(3)] + \
-        [np.where(ok3, zb, np.nan)[:, k] for k in range(3)]
+        [np.where(ok3z, zb, np.nan)[:, k] for k in range(3)]
     for k, x in enumerate(series):
         cut = cfg.roll_cutoff_hz if k >= 6 else cfg.body_cutoff_hz
         x, f = _clean(x, cfg, fps, "butter", cutoff=cut)
@@ -543,13 +595,14 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
             etas.append(np.where(fin, np.where(eta < 0, eta + np.pi, eta), np.nan))
         cand = np.column_stack(etas)
         score = np.column_stack([w["score"], w["alt_score"]])
-        # the stroke is cleaned here, before the pitch is chosen: the prior reads its rate, and
-        # one stroke outlier at a reversal turns that rate round and with it the prior on a
-        # correct candidate. It lives in the wing's sweep, [-90°, 270°): a wing cannot point
-        # across the body to the other side, so read there it is continuous and needs no
-        # unwrapping (which across a gap in a fast stroke cannot tell which way it went round)
-        phi = _sweep(np.where(ok, phi, np.nan))
-        phi_clean[side] = _clean(phi, cfg, fps, "savgol", window=bw, trend=True)
+        # the stroke's outliers are taken out here, before the pitch is chosen: the prior
+        # reads its rate, and one stroke outlier at a reversal turns that rate round and with
+        # it the prior on a correct candidate. It lives in the wing's sweep, [-90°, 270°): a
+        # wing cannot point across the body to the other side, so read there it is
+        # continuous and needs no unwrapping (which across a gap in a fast stroke cannot
+        # tell which way it went round)
+        phi_clean[side] = _clean(_sweep(np.where(ok, phi, np.nan)), cfg, fps, "savgol",
+                                 window=bw, trend=True, smooth=False)
         prior = leading_edge_prior(cand, phi_clean[side][0], cfg.leading_edge_weight)
         pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight, prior=prior,
                                     jump=cfg.jump_weight, curvature=cfg.curvature_weight,
@@ -563,7 +616,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     for side in ("left", "right"):
         _, theta, eta = wing_angle[side]
         x, fl = phi_clean[side]
-        res = [x]
+        res = [_smooth(x, "savgol", fps, 0.0, bw, cfg.wing_polyorder)]
         # deviation is smooth through the reversals; the pitch turns too fast there for a
         # local quadratic, and its outliers are the Viterbi's business
         for a, trend, turn in ((theta, True, False), (eta, False, True)):
@@ -581,7 +634,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
               "right": wing["right"]["count"]}
     return Kinematics(position=pos, yaw=yaw_s, pitch=pitch_s, roll=roll_s, wings=wings_out,
                       quality=quality, counts=counts, hinges=found, span_mm=span_mm,
-                      filled=filled_count)
+                      filled=filled_count, turned=turned)
 
 
 def _quality(missing, filled, partial, unseen) -> np.ndarray:

@@ -12,6 +12,7 @@ from hullrec.parts import FrameParts, WingPart
 from hullrec.track import (
     _fill,
     choose_by_continuity,
+    direction_outliers,
     fit_hinge,
     hampel,
     track,
@@ -255,6 +256,38 @@ def test_track_gaps_and_missing_frames(rng):
     assert (k.quality["body"][100:130] == "missing").all()
     assert np.isnan(k.pitch[100:130]).all() and np.isfinite(k.pitch[50:53]).all()
     assert k.filled["body"] == 3
+
+
+def _turning(n, rng, noise_deg=0.3):
+    """Unit vectors turning 0.5° per frame about x, with ``noise_deg`` of scatter."""
+    a = np.radians(0.5 * np.arange(n))
+    v = np.column_stack([np.zeros(n), np.cos(a), np.sin(a)])
+    v += rng.normal(0, np.radians(noise_deg), v.shape)
+    return v / np.linalg.norm(v, axis=1, keepdims=True)
+
+
+def test_direction_outliers_find_a_run_turned_away(rng):
+    v = _turning(200, rng)
+    assert direction_outliers(v, 16, 4.0).sum() <= 2  # a clean series: hardly any
+    turn = Rotation.from_rotvec([np.radians(40.0), 0, 0]).as_matrix()
+    v[100:107] = v[100:107] @ turn.T  # a run of 7 frames read 40° off
+    v[150] = np.nan
+    out = direction_outliers(v, 16, 4.0)
+    assert out[100:107].all() and out.sum() <= 7 + 2 and not out[150]
+
+
+def test_track_interpolates_a_dorsal_side_turned_away(rng):
+    """A run of frames whose own dorsal side and sagittal normal are read 50° off in roll:
+    flagged ``turned``, their roll interpolated from the frames around them."""
+    parts, (_, _, roll, _, _), hinge = _parts(160, rng)
+    bad = range(60, 66)
+    for i in bad:
+        p = parts[i]
+        turn = Rotation.from_rotvec(np.radians(50.0) * p.axis).as_matrix()
+        parts[i] = replace(p, dorsal=turn @ p.dorsal, sag_normal=turn @ p.sag_normal)
+    k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
+    assert k.turned[list(bad)].all() and k.turned.sum() <= len(bad) + 2
+    assert np.max(np.abs(k.roll - roll)[10:-10]) < np.radians(1.0)
 
 
 def test_config_rejects_bad_values():
