@@ -425,7 +425,7 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
                   min_pin_voxels: int = 12, min_wing_voxels: int = 30,
                   min_pin_elongation: float = 3.0,
                   tip_fraction: float = 0.03, keep_points: bool = False,
-                  hull_chord: bool = True) -> FrameParts:
+                  hull_chord: bool = True, frame: np.ndarray | None = None) -> FrameParts:
     """Body, pin and wings of one hull (see the module notes).
 
     Parameters
@@ -459,6 +459,11 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     hull_chord : bool
         Estimate each wing's chord from its voxels (skip it when the chord is fitted to the
         silhouettes instead, :mod:`hullrec.wingfit`).
+    frame : numpy.ndarray, shape (3, 3), optional
+        The body frame known otherwise (columns ``x_b``, ``y_b``, ``z_b``, lab; signed): its
+        axis, sagittal normal and dorsal side are taken as they are, and the wings split by
+        its sagittal plane (a frame read again in the body frame of the frames around it,
+        :func:`hullrec.track.frame_outliers`).
     """
     body = hull.body
     if body.sum() < min_body_voxels:
@@ -470,7 +475,9 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     bidx = bidx[grp]
     centroid = bpts.mean(0)
     q = bpts - centroid
-    if axis is None or not np.isfinite(axis).all():
+    if frame is not None:
+        axis = frame[:, 0]
+    elif axis is None or not np.isfinite(axis).all():
         _, v = np.linalg.eigh(q.T @ q)
         axis = v[:, 2]
 
@@ -492,11 +499,13 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
     wpts = hull.points[wing_sel]
     d = wpts - centroid
     d_perp = d - np.outer(d @ axis, axis)
-    needed = symmetry or not (pin_found and use_pin)
+    needed = (symmetry or not (pin_found and use_pin)) and frame is None
     sym = symmetry_normal(d, axis) if needed and len(wpts) >= 2 * min_wing_voxels \
         else NAN3.copy()
 
-    if pin_found and use_pin:
+    if frame is not None:
+        normal, dorsal = frame[:, 1], frame[:, 2]
+    elif pin_found and use_pin:
         p = pin_pts.mean(0) - centroid
         dorsal = _unit(p - np.dot(p, axis) * axis)
         if pin_direction is not None and np.isfinite(pin_direction).all():
@@ -536,7 +545,7 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
         return out
 
     parts = split(normal)
-    if not (pin_found and use_pin):
+    if not (pin_found and use_pin) and frame is None:
         # hinges are dorsal: the wing roots decide the dorsal sign (over time, the movie's
         # frames vote together: hullrec.track)
         roots = [w.root for w in parts if np.isfinite(w.root).all()]

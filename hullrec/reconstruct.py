@@ -280,6 +280,7 @@ class FrameReconstructor:
 
     def __call__(self, frames: Sequence[np.ndarray], *, prev_axis: np.ndarray | None = None,
                  wing_hint: dict | None = None, symmetry: bool = False,
+                 frame: np.ndarray | None = None,
                  keep_hull: bool = False, keep_points: bool = False,
                  keep_silhouettes: bool = False) -> FrameResult:
         """Reconstruct one frame set (one 2D frame per camera, calibration order).
@@ -297,6 +298,11 @@ class FrameReconstructor:
             (:meth:`fit_wings`).
         symmetry : bool
             Find the wings' plane of symmetry even when the pin gives the roll.
+        frame : numpy.ndarray, shape (3, 3), optional
+            The body frame to read the frame in (columns ``x_b``, ``y_b``, ``z_b``, lab;
+            signed) instead of the frame's own reading: the wings are split by its sagittal
+            plane and fitted about the hinges it places (a second reading of a frame whose
+            own body frame left the frames around it, :func:`hullrec.track.frame_outliers`).
         keep_hull, keep_points, keep_silhouettes : bool
             Keep the hull, the wing voxels, the silhouettes in the result.
         """
@@ -324,14 +330,16 @@ class FrameReconstructor:
         parts = measure_parts(hull, axis=axis, pin_direction=pin, use_pin=self.use_pin,
                               symmetry=symmetry, near_voxels=cfg.near_voxels,
                               tip_fraction=cfg.tip_fraction, keep_points=keep_points,
-                              hull_chord=self.hinges is None)
+                              hull_chord=self.hinges is None, frame=frame)
         if not np.isfinite(parts.centroid).all():
             return FrameResult(parts, "no-body", centre, hull if keep_hull else None,
                                views=views)
-        parts = replace(parts, axis=orient_axis(parts, prev_axis))
+        if frame is None:
+            parts = replace(parts, axis=orient_axis(parts, prev_axis))
         held = ((), ())
         if self.hinges is not None:
-            parts = self.orient(parts, keep_axis=prev_axis is not None)
+            parts = self.orient(parts, keep_axis=prev_axis is not None,
+                                fixed=frame is not None)
             held = self.wing_views(parts)
             # a wing too few images hold is not constrained: not measured
             parts = replace(parts, **{key: WingPart.missing(getattr(parts, key).count)
@@ -380,15 +388,15 @@ class FrameReconstructor:
         return out[0], out[1]
 
     def orient(self, parts: FrameParts, *, keep_axis: bool = False,
-               margin_mm: float = 0.15) -> FrameParts:
+               margin_mm: float = 0.15, fixed: bool = False) -> FrameParts:
         """Read the frame's axis and dorsal side so that its wings meet the movie's hinges.
 
         The four readings (:data:`_FLIPS`) are scored by the distance of the wings' lines to
         the hinges (with a pin only the two that keep its dorsal side); the best is taken,
         except that with ``keep_axis`` (the axis signed by
         continuity with the previous frame) the axis is reversed only when that is better
-        by ``margin_mm``. The margins are kept as votes for the movie-wide decision
-        (:func:`hullrec.track.track`).
+        by ``margin_mm``, and with ``fixed`` (a body frame given) never. The margins are kept
+        as votes for the movie-wide decision (:func:`hullrec.track.track`).
         """
         lines = folded_lines(parts)
         if not lines:
@@ -401,7 +409,7 @@ class FrameReconstructor:
         if parts.pin_found:  # the pin is dorsal: only the axis may turn
             vote_x, vote_z = float(cost[1] - cost[0]), float("nan")
             cost[[2, 3]] = np.inf
-        k = int(np.argmin(cost))
+        k = 0 if fixed else int(np.argmin(cost))
         sx, sz = _FLIPS[k]
         if keep_axis and sx < 0 and vote_x > -margin_mm:
             sx, sz = 1, (1 if cost[0] <= cost[2] else -1)

@@ -33,7 +33,7 @@ import numpy as np
 from tqdm import tqdm
 
 from calibration.io import atomic_write_text
-from hullrec.angles import body_rotation
+from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
 from hullrec.config import ReconstructionConfig
 from hullrec.reconstruct import (
     VIEWS,
@@ -54,12 +54,13 @@ from hullrec.selfcheck import (
 from hullrec.track import Kinematics, track
 
 from .errors import InputError
-from .fitted import TEMPLATE_FILE, BodyTemplate, write_body_template
+from .fitted import STROKE_PLANE, TEMPLATE_FILE, BodyTemplate, write_body_template
 from .moviedir import Movie, open_movie
 from .tables import WINGBEATS_COLUMNS, kinematics_table
 
 __all__ = ["MEASURED", "ProcessResult", "draw_report", "frames_record", "input_key",
-           "outputs_complete", "process_movie", "reconstruct_movie", "recover_outputs",
+           "outputs_complete", "process_movie", "read_again", "reconstruct_movie",
+           "recover_outputs",
            "template_indices", "view_flags"]
 
 #: The file written last into a movie's outputs: without it the folder is not complete.
@@ -103,7 +104,9 @@ VIEW_BUDGET_BYTES = 256 * 2**20
 
 def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, *,
                       progress: bool = False, hull_dir: Path | None = None):
-    """Run the per-frame chain over a whole movie, then the tracking.
+    """Run the per-frame chain over a whole movie, then the tracking; the frames whose own
+    body frame left the tracked one are read again in it (:func:`read_again`) and the movie
+    tracked again.
 
     Returns
     -------
@@ -111,7 +114,8 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     status : numpy.ndarray of str, shape (n_frames,)
     reconstructor : hullrec.reconstruct.FrameReconstructor
     seconds : dict
-        ``fit`` and ``frames`` wall time.
+        ``fit``, ``frames``, ``read_again`` and ``self_check`` wall time, and
+        ``read_again_frames``, the number of frames whose second reading was kept.
     template : numpy.ndarray, shape (m, 3)
         The self-check's body template (:func:`hullrec.selfcheck.body_template`; body
         coordinates, mm).
@@ -167,12 +171,53 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
                          f"({', '.join(sorted(set(status)))})")
     partial, unseen = view_flags(status, wing_views)
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
+    again = read_again(rec, movie, kin, parts, status, wing_views, hull_dir=hull_dir)
+    if again:
+        partial, unseen = view_flags(status, wing_views)
+        kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
+    t_again = time.perf_counter()
     kin, template = self_check(kin, rec, movie, parts, template_points, progress=progress,
                                compare=~np.isin(views, ("cut", "out")), kept=kept)
     kin = replace(_flag_orientation(kin), views=views)
     t3 = time.perf_counter()
-    return (kin, status, rec, {"fit": t1 - t0, "frames": t2 - t1, "self_check": t3 - t2},
-            template)
+    return (kin, status, rec,
+            {"fit": t1 - t0, "frames": t2 - t1, "read_again": t_again - t2,
+             "read_again_frames": again, "self_check": t3 - t_again}, template)
+
+
+def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: list,
+               status, wing_views: list, *, hull_dir: Path | None = None) -> int:
+    """Read the frames whose own dorsal side left the tracked one again in the tracked frame.
+
+    Such a frame (``kin.turned``, :func:`hullrec.track.direction_outliers`) had its wings
+    split by its own sagittal plane and fitted about the hinges its own body frame placed.
+    It is reconstructed again in the tracked body frame, with the tracked wing spans as the
+    fit's second start. ``parts`` and ``wing_views`` are updated in place; returns the
+    number of frames replaced.
+    """
+    turned = kin.turned if kin.turned is not None else np.zeros(len(parts), bool)
+    todo = np.flatnonzero(turned & np.isin(status, MEASURED)
+                          & np.isfinite(kin.roll) & np.isfinite(kin.pitch))
+    if not len(todo):
+        return 0
+    rot = body_rotation(kin.yaw[todo], kin.pitch[todo], kin.roll[todo])
+    plane = stroke_plane_rotation(np.eye(3), STROKE_PLANE)
+    done = 0
+    for i, r_i in zip(todo, rot, strict=True):
+        hint = {}
+        for side in ("left", "right"):
+            angles = [a[i] for a in kin.wings[side]]
+            if np.isfinite(angles).all():
+                hint[side] = wing_vectors(*angles, plane, side)[0]
+        r = rec(movie.read(int(i)), frame=r_i, wing_hint=hint, keep_hull=hull_dir is not None)
+        if r.status in MEASURED:
+            parts[i], wing_views[i] = r.parts, r.wing_views
+            done += 1
+            if hull_dir is not None and r.hull is not None:
+                _save_hull(hull_dir / f"{i:06d}.npz", r)
+    log.info("%s: %d of %d frames read again in the tracked body frame", movie.name, done,
+             len(todo))
+    return done
 
 
 #: Frame statuses whose parts were measured.
@@ -517,6 +562,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
         try:
             kin, status, rec, secs, template = reconstruct_movie(
                 movie, cfg, progress=progress, hull_dir=hull_dir)
+            read_again_frames = int(secs.pop("read_again_frames"))
             table = _table(kin, movie, status)
             views = kin.views
             n = movie.n_frames
@@ -537,6 +583,7 @@ def process_movie(path: str | os.PathLike, out_root: str | os.PathLike, *,
                                      if np.any(views[:, c] == v)}
                                 for c, nm in enumerate(rec.names)},
                 "filled_frames": kin.filled,
+                "read_again_frames": read_again_frames,
                 "missing_frames": missing,
                 "unseen_frames": {k: int(np.sum(q == "unseen")) for k, q in kin.quality.items()},
                 "partial_frames": {k: int(np.sum(q == "partial"))

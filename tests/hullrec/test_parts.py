@@ -136,6 +136,21 @@ def test_only_a_rod_is_a_pin():
         assert np.isfinite(w.tip).all() and abs(w.tip[2] - 0.3) < 0.05
 
 
+def test_a_given_body_frame_is_taken_as_it_is():
+    """With the body frame given (a frame read again in the tracked one) its axis, sagittal
+    normal and dorsal side are the parts', whatever the pin says, and the wings are split by
+    its sagittal plane."""
+    r = np.radians(20.0)
+    frame = np.column_stack([[1.0, 0, 0], [0, np.cos(r), np.sin(r)], [0, -np.sin(r), np.cos(r)]])
+    p = measure_parts(_voxel_fly("rod"), frame=frame)
+    assert p.pin_found
+    for got, want in zip((p.axis, p.sag_normal, p.dorsal), frame.T, strict=True):
+        np.testing.assert_allclose(got, want, atol=1e-12)
+    tips = sorted([p.a.tip, p.b.tip], key=lambda t: t[1])
+    np.testing.assert_allclose([t[1] for t in tips], [-1.4, 1.4], atol=0.05)
+    assert np.dot(p.a.tip - p.centroid, p.sag_normal) > 0  # a: the +normal side
+
+
 @pytest.mark.parametrize("phi, eta, cam", [(40, 37, 0), (100, 143, 2)])
 def test_a_wing_cut_by_an_image_border_still_fits(phi, eta, cam):
     """One camera's image ends half-way along the wing: beyond its border nothing is known,

@@ -342,6 +342,55 @@ def test_carve_equals_exhaustive_carve_on_a_fly():
             assert a == b and len(a) > 3000
 
 
+def test_frames_turned_away_are_read_again_in_the_tracked_frame():
+    """Frames whose own dorsal side left the others (``turned``) are reconstructed again in
+    the tracked body frame, and only those; their parts are replaced."""
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    from hullrec.angles import body_rotation
+    from hullrec.config import ReconstructionConfig
+    from hullrec.parts import FrameParts, WingPart
+    from hullrec.reconstruct import FrameResult
+    from hullrec.track import track
+    from pipeline.process import read_again
+
+    r0 = body_rotation(0.3, 0.5, 0.1)
+    c0 = np.array([1.0, 2.0, 3.0])
+    wing = WingPart(800, c0 + r0 @ [0.5, 2.5, 0.4], r0[:, 1], c0 + r0 @ [0.5, 0.4, 0.4],
+                    r0[:, 0], score=0.8)
+
+    def parts_in(r):
+        return FrameParts(c0, r[:, 0], r[:, 1], r[:, 2], True, 5000, 100, wing,
+                          WingPart.missing())
+
+    parts = [parts_in(r0) for _ in range(80)]
+    turn = Rotation.from_rotvec(np.radians(50.0) * r0[:, 0]).as_matrix()
+    for i in range(40, 45):
+        parts[i] = parts_in(turn @ r0)
+    cfg = ReconstructionConfig()
+    hinges = {"left": np.array([0.5, 0.3, 0.4]), "right": np.array([0.5, -0.3, 0.4])}
+    kin = track(parts, 8000.0, cfg, hinges=hinges)
+    assert np.flatnonzero(kin.turned).tolist() == list(range(40, 45))
+    calls = []
+
+    def rec(frames, *, frame=None, wing_hint=None, keep_hull=False):
+        calls.append((frames, frame))
+        return FrameResult(parts_in(frame), "ok", c0, wing_views=(("full",) * 3, ()))
+
+    status = np.array(["ok"] * 80)
+    views = [((), ())] * 80
+    done = read_again(rec, SimpleNamespace(read=lambda i: i, name="m"), kin, parts, status,
+                      views)
+    assert done == 5 and [i for i, _ in calls] == list(range(40, 45))
+    for i, frame in calls:
+        np.testing.assert_allclose(frame, r0, atol=np.radians(0.5))
+        np.testing.assert_allclose(parts[i].dorsal, frame[:, 2])
+        assert views[i] == (("full",) * 3, ())
+    assert views[39] == ((), ())
+
+
 def test_an_upside_down_reading_is_flagged():
     """The cues disagree when the hinges come out ventral or posterior of the centroid (a
     movie read upside down or head to tail): the movie is flagged, every frame suspect."""
