@@ -200,21 +200,23 @@ def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: li
                           & np.isfinite(kin.roll) & np.isfinite(kin.pitch))
     if not len(todo):
         return 0
-    rot = body_rotation(kin.yaw[todo], kin.pitch[todo], kin.roll[todo])
+    rot = body_rotation(kin.yaw, kin.pitch, kin.roll)
     plane = stroke_plane_rotation(np.eye(3), STROKE_PLANE)
     done = 0
-    for i, r_i in zip(todo, rot, strict=True):
-        hint = {}
-        for side in ("left", "right"):
-            angles = [a[i] for a in kin.wings[side]]
-            if np.isfinite(angles).all():
-                hint[side] = wing_vectors(*angles, plane, side)[0]
-        r = rec(movie.read(int(i)), frame=r_i, wing_hint=hint, keep_hull=hull_dir is not None)
-        if r.status in MEASURED:
-            parts[i], wing_views[i] = r.parts, r.wing_views
-            done += 1
-            if hull_dir is not None and r.hull is not None:
-                _save_hull(hull_dir / f"{i:06d}.npz", r)
+    # read in ascending runs (a video decodes forward: a frame read alone seeks from the start)
+    for chunk in np.array_split(todo, -(-len(todo) // READ_AGAIN_CHUNK)):
+        for i, frames in zip(chunk, movie.sample_at(chunk.tolist()), strict=True):
+            hint = {}
+            for side in ("left", "right"):
+                angles = [a[i] for a in kin.wings[side]]
+                if np.isfinite(angles).all():
+                    hint[side] = wing_vectors(*angles, plane, side)[0]
+            r = rec(frames, frame=rot[i], wing_hint=hint, keep_hull=hull_dir is not None)
+            if r.status in MEASURED:
+                parts[i], wing_views[i] = r.parts, r.wing_views
+                done += 1
+                if hull_dir is not None and r.hull is not None:
+                    _save_hull(hull_dir / f"{i:06d}.npz", r)
     log.info("%s: %d of %d frames read again in the tracked body frame", movie.name, done,
              len(todo))
     return done
@@ -222,6 +224,9 @@ def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: li
 
 #: Frame statuses whose parts were measured.
 MEASURED = ("ok", "partial")
+
+#: Frames read at a time by :func:`read_again` (one ascending pass through a video each).
+READ_AGAIN_CHUNK = 32
 
 
 def view_flags(status: np.ndarray, wing_views) -> tuple[np.ndarray, np.ndarray]:
