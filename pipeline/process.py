@@ -172,9 +172,15 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     partial, unseen = view_flags(status, wing_views)
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
     again = read_again(rec, movie, kin, parts, status, wing_views, hull_dir=hull_dir)
-    if again:
+    if len(again):
         partial, unseen = view_flags(status, wing_views)
         kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
+        # their body frame is the one interpolated from the frames around them
+        q = kin.quality["body"].copy()
+        took = again[np.isin(q[again], ("measured", "partial"))]
+        q[took] = "filled"
+        kin = replace(kin, quality={**kin.quality, "body": q},
+                      filled={**kin.filled, "body": kin.filled["body"] + len(took)})
     t_again = time.perf_counter()
     kin, template = self_check(kin, rec, movie, parts, template_points, progress=progress,
                                compare=~np.isin(views, ("cut", "out")), kept=kept)
@@ -182,27 +188,28 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     t3 = time.perf_counter()
     return (kin, status, rec,
             {"fit": t1 - t0, "frames": t2 - t1, "read_again": t_again - t2,
-             "read_again_frames": again, "self_check": t3 - t_again}, template)
+             "read_again_frames": len(again), "self_check": t3 - t_again}, template)
 
 
 def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: list,
-               status, wing_views: list, *, hull_dir: Path | None = None) -> int:
+               status, wing_views: list, *, hull_dir: Path | None = None) -> np.ndarray:
     """Read the frames whose own dorsal side left the tracked one again in the tracked frame.
 
     Such a frame (``kin.turned``, :func:`hullrec.track.direction_outliers`) had its wings
     split by its own sagittal plane and fitted about the hinges its own body frame placed.
     It is reconstructed again in the tracked body frame, with the tracked wing spans as the
     fit's second start. ``parts`` and ``wing_views`` are updated in place; returns the
-    number of frames replaced.
+    indices of the frames replaced (their body frame is then the tracked one, interpolated
+    from the frames around them: :func:`reconstruct_movie` marks their body ``filled``).
     """
     turned = kin.turned if kin.turned is not None else np.zeros(len(parts), bool)
     todo = np.flatnonzero(turned & np.isin(status, MEASURED)
                           & np.isfinite(kin.roll) & np.isfinite(kin.pitch))
     if not len(todo):
-        return 0
+        return todo
     rot = body_rotation(kin.yaw, kin.pitch, kin.roll)
     plane = stroke_plane_rotation(np.eye(3), STROKE_PLANE)
-    done = 0
+    done = []
     # read in ascending runs (a video decodes forward: a frame read alone seeks from the start)
     for chunk in np.array_split(todo, -(-len(todo) // READ_AGAIN_CHUNK)):
         for i, frames in zip(chunk, movie.sample_at(chunk.tolist()), strict=True):
@@ -214,12 +221,12 @@ def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: li
             r = rec(frames, frame=rot[i], wing_hint=hint, keep_hull=hull_dir is not None)
             if r.status in MEASURED:
                 parts[i], wing_views[i] = r.parts, r.wing_views
-                done += 1
+                done.append(i)
                 if hull_dir is not None and r.hull is not None:
                     _save_hull(hull_dir / f"{i:06d}.npz", r)
-    log.info("%s: %d of %d frames read again in the tracked body frame", movie.name, done,
-             len(todo))
-    return done
+    log.info("%s: %d of %d frames read again in the tracked body frame", movie.name,
+             len(done), len(todo))
+    return np.array(done, int)
 
 
 #: Frame statuses whose parts were measured.

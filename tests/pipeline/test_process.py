@@ -383,7 +383,7 @@ def test_frames_turned_away_are_read_again_in_the_tracked_frame():
     views = [((), ())] * 80
     done = read_again(rec, SimpleNamespace(sample_at=lambda idx: list(idx), name="m"), kin,
                       parts, status, views)
-    assert done == 5 and [i for i, _ in calls] == list(range(40, 45))
+    assert done.tolist() == list(range(40, 45)) and [i for i, _ in calls] == done.tolist()
     for i, frame in calls:
         np.testing.assert_allclose(frame, r0, atol=np.radians(0.5))
         np.testing.assert_allclose(parts[i].dorsal, frame[:, 2])
