@@ -463,7 +463,7 @@ def measure_parts(hull: Hull, *, axis: np.ndarray | None = None,
         The body frame known otherwise (columns ``x_b``, ``y_b``, ``z_b``, lab; signed): its
         axis, sagittal normal and dorsal side are taken as they are, and the wings split by
         its sagittal plane (a frame read again in the body frame of the frames around it,
-        :func:`hullrec.track.frame_outliers`).
+        :func:`hullrec.track.direction_outliers`).
     """
     body = hull.body
     if body.sum() < min_body_voxels:

@@ -302,7 +302,7 @@ class FrameReconstructor:
             The body frame to read the frame in (columns ``x_b``, ``y_b``, ``z_b``, lab;
             signed) instead of the frame's own reading: the wings are split by its sagittal
             plane and fitted about the hinges it places (a second reading of a frame whose
-            own body frame left the frames around it, :func:`hullrec.track.frame_outliers`).
+            own body frame left the frames around it, :func:`hullrec.track.direction_outliers`).
         keep_hull, keep_points, keep_silhouettes : bool
             Keep the hull, the wing voxels, the silhouettes in the result.
         """

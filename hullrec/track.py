@@ -527,8 +527,9 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     # pitch nears ±90°, which no filter of the angles themselves can follow.
     out_body = []
     # a frame whose own dorsal side leaves the frames around it is a reading gone wrong (no
-    # pin: a wing lost from the hull breaks the wings' symmetry), not a roll: its dorsal side
-    # is left out and interpolated
+    # pin: a wing lost from the hull breaks the wings' symmetry; the test is the same whatever
+    # gave the side, a pin too), not a roll: its dorsal side is left out and interpolated, its
+    # wings read in the interpolated frame (none where a run is too long to bridge)
     turned = direction_outliers(np.where((body_ok & ~odd)[:, None], zb, np.nan),
                                 2 * cfg.max_gap_frames, cfg.hampel_sigmas)
     ok3 = (body_ok & ~odd)[:, None]
@@ -553,24 +554,26 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     body_missing = ~np.isfinite(pitch_s)
     quality["body"] = _quality(body_missing, body_filled | ~body_ok, flags["partial"][:, 0],
                                flags["unseen"][:, 0])
-    filled_count["body"] = int(np.sum((~body_ok | odd) & ~body_missing))
+    filled_count["body"] = int(np.sum((~body_ok | odd | turned) & ~body_missing))
     # the wings are read in the frame's own body frame, but in the interpolated one where its
     # body was not to be trusted
-    swap = odd & fin & np.isfinite(pos).all(1)
+    swap = (odd | turned) & fin & np.isfinite(pos).all(1)
+    # (a frame turned away with no interpolated body frame has none to read its wings in)
+    framed = body_ok & ~(turned & ~swap)
     frame = np.where(swap[:, None, None], rs, rot)
     centre = np.where(swap[:, None], pos, centroid)
     # 4. hinges in body coordinates
     rt = np.transpose(frame, (0, 2, 1))
     found, span_mm, wing_angle, phi_clean = {}, {}, {}, {}
     bw = max(3, round(cfg.wing_window_ms * 1e-3 * fps))
-    r_sp = stroke_plane_rotation(np.where(body_ok[:, None, None], frame, np.eye(3)), beta)
+    r_sp = stroke_plane_rotation(np.where(framed[:, None, None], frame, np.eye(3)), beta)
     for side in ("left", "right"):
         w = wing[side]
         tip_b = np.einsum("nij,nj->ni", rt, w["tip"] - centre)
         dir_b = np.einsum("nij,nj->ni", rt, w["axis"])
         counts = w["count"]
         med = np.median(counts[counts > 0]) if np.any(counts > 0) else 0
-        ok = body_ok & (counts >= max(1, cfg.min_wing_fraction * med)) & \
+        ok = framed & (counts >= max(1, cfg.min_wing_fraction * med)) & \
             np.isfinite(tip_b).all(1)
         h = (np.asarray(hinges[side], dtype=float) if hinges is not None else
              fit_hinge(np.where(ok[:, None], tip_b, np.nan), dir_b))

@@ -114,7 +114,8 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     status : numpy.ndarray of str, shape (n_frames,)
     reconstructor : hullrec.reconstruct.FrameReconstructor
     seconds : dict
-        ``fit``, ``frames``, ``read_again`` and ``self_check`` wall time, and
+        ``fit``, ``frames``, ``track``, ``read_again`` (with the second tracking) and
+        ``self_check`` wall time, and
         ``read_again_frames``, the number of frames whose second reading was kept.
     template : numpy.ndarray, shape (m, 3)
         The self-check's body template (:func:`hullrec.selfcheck.body_template`; body
@@ -171,23 +172,27 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
                          f"({', '.join(sorted(set(status)))})")
     partial, unseen = view_flags(status, wing_views)
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
+    t_track = time.perf_counter()
     again = read_again(rec, movie, kin, parts, status, wing_views, hull_dir=hull_dir)
     if len(again):
         partial, unseen = view_flags(status, wing_views)
         kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
-        # their body frame is the one interpolated from the frames around them
+    t_again = time.perf_counter()
+    kin, template = self_check(kin, rec, movie, parts, template_points, progress=progress,
+                               compare=~np.isin(views, ("cut", "out")), kept=kept)
+    kin = replace(_flag_orientation(kin), views=views)
+    if len(again):
+        # their body frame is the one interpolated from the frames around them (a frame the
+        # checks found suspect stays suspect)
         q = kin.quality["body"].copy()
         took = again[np.isin(q[again], ("measured", "partial"))]
         q[took] = "filled"
         kin = replace(kin, quality={**kin.quality, "body": q},
                       filled={**kin.filled, "body": kin.filled["body"] + len(took)})
-    t_again = time.perf_counter()
-    kin, template = self_check(kin, rec, movie, parts, template_points, progress=progress,
-                               compare=~np.isin(views, ("cut", "out")), kept=kept)
-    kin = replace(_flag_orientation(kin), views=views)
     t3 = time.perf_counter()
     return (kin, status, rec,
-            {"fit": t1 - t0, "frames": t2 - t1, "read_again": t_again - t2,
+            {"fit": t1 - t0, "frames": t2 - t1, "track": t_track - t2,
+             "read_again": t_again - t_track,
              "read_again_frames": len(again), "self_check": t3 - t_again}, template)
 
 

@@ -278,8 +278,9 @@ def test_direction_outliers_find_a_run_turned_away(rng):
 
 def test_track_interpolates_a_dorsal_side_turned_away(rng):
     """A run of frames whose own dorsal side and sagittal normal are read 50° off in roll:
-    flagged ``turned``, their roll interpolated from the frames around them."""
-    parts, (_, _, roll, _, _), hinge = _parts(160, rng)
+    flagged ``turned``, their roll interpolated from the frames around them and their wings
+    read in that interpolated frame."""
+    parts, (_, _, roll, phi, eta), hinge = _parts(160, rng)
     bad = range(60, 66)
     for i in bad:
         p = parts[i]
@@ -288,6 +289,11 @@ def test_track_interpolates_a_dorsal_side_turned_away(rng):
     k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
     assert k.turned[list(bad)].all() and k.turned.sum() <= len(bad) + 2
     assert np.max(np.abs(k.roll - roll)[10:-10]) < np.radians(1.0)
+    for side in ("left", "right"):
+        p, th, e = (a[list(bad)] for a in k.wings[side])
+        assert np.max(np.abs(p - phi[list(bad)])) < np.radians(1.0)
+        assert np.max(np.abs(th)) < np.radians(1.0)
+        assert np.max(np.abs(e - eta[list(bad)])) < np.radians(1.0)
 
 
 def test_config_rejects_bad_values():

@@ -369,6 +369,7 @@ def test_frames_turned_away_are_read_again_in_the_tracked_frame():
     turn = Rotation.from_rotvec(np.radians(50.0) * r0[:, 0]).as_matrix()
     for i in range(40, 45):
         parts[i] = parts_in(turn @ r0)
+    before = list(parts)
     cfg = ReconstructionConfig()
     hinges = {"left": np.array([0.5, 0.3, 0.4]), "right": np.array([0.5, -0.3, 0.4])}
     kin = track(parts, 8000.0, cfg, hinges=hinges)
@@ -385,9 +386,9 @@ def test_frames_turned_away_are_read_again_in_the_tracked_frame():
                       parts, status, views)
     assert done.tolist() == list(range(40, 45)) and [i for i, _ in calls] == done.tolist()
     for i, frame in calls:
-        np.testing.assert_allclose(frame, r0, atol=np.radians(0.5))
-        np.testing.assert_allclose(parts[i].dorsal, frame[:, 2])
-        assert views[i] == (("full",) * 3, ())
+        np.testing.assert_allclose(frame, r0, atol=np.radians(0.5))  # the tracked frame
+        assert parts[i] is not before[i] and views[i] == (("full",) * 3, ())
+    assert all(parts[i] is before[i] for i in range(80) if i not in range(40, 45))
     assert views[39] == ((), ())
 
 
