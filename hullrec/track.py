@@ -529,7 +529,8 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     # a frame whose own dorsal side leaves the frames around it is a reading gone wrong (no
     # pin: a wing lost from the hull breaks the wings' symmetry; the test is the same whatever
     # gave the side, a pin too), not a roll: its dorsal side is left out and interpolated, its
-    # wings read in the interpolated frame (none where a run is too long to bridge)
+    # wings read in the interpolated frame (a run too long to bridge is left missing, body and
+    # wings: its own reading is wrong, and there is no other frame to read it in)
     turned = direction_outliers(np.where((body_ok & ~odd)[:, None], zb, np.nan),
                                 2 * cfg.max_gap_frames, cfg.hampel_sigmas)
     ok3 = (body_ok & ~odd)[:, None]

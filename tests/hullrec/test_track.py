@@ -281,14 +281,18 @@ def test_track_interpolates_a_dorsal_side_turned_away(rng):
     flagged ``turned``, their roll interpolated from the frames around them and their wings
     read in that interpolated frame."""
     parts, (_, _, roll, phi, eta), hinge = _parts(160, rng)
-    bad = range(60, 66)
-    for i in bad:
+    bad, long = range(60, 66), range(100, 112)  # the second longer than max_gap_frames (8)
+    for i in [*bad, *long]:
         p = parts[i]
         turn = Rotation.from_rotvec(np.radians(50.0) * p.axis).as_matrix()
         parts[i] = replace(p, dorsal=turn @ p.dorsal, sag_normal=turn @ p.sag_normal)
-    k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
-    assert k.turned[list(bad)].all() and k.turned.sum() <= len(bad) + 2
-    assert np.max(np.abs(k.roll - roll)[10:-10]) < np.radians(1.0)
+    k = track(parts, 8000.0, ReconstructionConfig(max_gap_frames=8), hinges=hinge)
+    assert k.turned[list(bad)].all() and k.turned[list(long)].all()
+    assert k.turned.sum() <= len(bad) + len(long) + 2
+    assert np.max(np.abs(k.roll - roll)[10:90]) < np.radians(1.0)
+    # a run too long to bridge is left missing, body and wings: no frame to read it in
+    assert np.isnan(k.roll[list(long)]).all() and (k.quality["body"][list(long)] == "missing").all()
+    assert np.isnan(k.wings["left"][0][list(long)]).all()
     for side in ("left", "right"):
         p, th, e = (a[list(bad)] for a in k.wings[side])
         assert np.max(np.abs(p - phi[list(bad)])) < np.radians(1.0)
