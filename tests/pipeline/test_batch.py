@@ -62,6 +62,7 @@ def serial(first_run):
     return first_run[1]
 
 
+@pytest.mark.slow  # (22 s: the default set is kept under 3 minutes)
 def test_batch_isolates_failures_and_resumes(experiment, first_run, tmp_path):
     first, done = first_run
     assert first["fly1"].status == "done" and first["fly2"].status == "done"
