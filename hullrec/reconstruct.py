@@ -323,10 +323,12 @@ class FrameReconstructor:
         # the 2D measures trust only the views that hold the whole body
         seen = [c for c, v in enumerate(views) if v == "full"]
         # each view's body kept to what the hull's body voxels support
-        axis = silhouette_axis(self.projections[seen], [sil[c] for c in seen],
-                               support=hull.points[hull.body], voxel_mm=hull.voxel_mm)
-        pin = silhouette_pin(self.projections[seen], [sil[c] for c in seen],
-                             margin_px=max(1, max(s.open_px for s in self.segmenters) // 2))
+        axis = pin = None  # (a given frame sets both axis and dorsal side)
+        if frame is None:
+            axis = silhouette_axis(self.projections[seen], [sil[c] for c in seen],
+                                   support=hull.points[hull.body], voxel_mm=hull.voxel_mm)
+            pin = silhouette_pin(self.projections[seen], [sil[c] for c in seen],
+                                 margin_px=max(1, max(s.open_px for s in self.segmenters) // 2))
         parts = measure_parts(hull, axis=axis, pin_direction=pin, use_pin=self.use_pin,
                               symmetry=symmetry, near_voxels=cfg.near_voxels,
                               tip_fraction=cfg.tip_fraction, keep_points=keep_points,
