@@ -344,7 +344,9 @@ def test_carve_equals_exhaustive_carve_on_a_fly():
 
 def test_frames_turned_away_are_read_again_in_the_tracked_frame():
     """Frames whose own dorsal side left the others (``turned``) are reconstructed again in
-    the tracked body frame, and only those; their parts are replaced."""
+    the tracked body frame, and only those, in ascending chunks of at most
+    ``READ_AGAIN_CHUNK`` frames, each with the tracked wing's span as its hint; their parts
+    are replaced."""
     from types import SimpleNamespace
 
     from scipy.spatial.transform import Rotation
@@ -354,7 +356,7 @@ def test_frames_turned_away_are_read_again_in_the_tracked_frame():
     from hullrec.parts import FrameParts, WingPart
     from hullrec.reconstruct import FrameResult
     from hullrec.track import track
-    from pipeline.process import read_again
+    from pipeline.process import READ_AGAIN_CHUNK, read_again
 
     r0 = body_rotation(0.3, 0.5, 0.1)
     c0 = np.array([1.0, 2.0, 3.0])
@@ -365,31 +367,44 @@ def test_frames_turned_away_are_read_again_in_the_tracked_frame():
         return FrameParts(c0, r[:, 0], r[:, 1], r[:, 2], True, 5000, 100, wing,
                           WingPart.missing())
 
-    parts = [parts_in(r0) for _ in range(80)]
+    n = 220
+    parts = [parts_in(r0) for _ in range(n)]
     turn = Rotation.from_rotvec(np.radians(50.0) * r0[:, 0]).as_matrix()
-    for i in range(40, 45):
+    # eight runs of five frames: more than one chunk
+    turned = [i for start in range(25, 200, 24) for i in range(start, start + 5)]
+    assert len(turned) > READ_AGAIN_CHUNK
+    for i in turned:
         parts[i] = parts_in(turn @ r0)
     before = list(parts)
     cfg = ReconstructionConfig()
     hinges = {"left": np.array([0.5, 0.3, 0.4]), "right": np.array([0.5, -0.3, 0.4])}
     kin = track(parts, 8000.0, cfg, hinges=hinges)
-    assert np.flatnonzero(kin.turned).tolist() == list(range(40, 45))
-    calls = []
+    assert np.flatnonzero(kin.turned).tolist() == turned
+    calls, chunks = [], []
 
     def rec(frames, *, frame=None, wing_hint=None, keep_hull=False):
-        calls.append((frames, frame))
+        calls.append((frames, frame, wing_hint))
         return FrameResult(parts_in(frame), "ok", c0, wing_views=(("full",) * 3, ()))
 
-    status = np.array(["ok"] * 80)
-    views = [((), ())] * 80
-    done = read_again(rec, SimpleNamespace(sample_at=lambda idx: list(idx), name="m"), kin,
+    def sample_at(idx):
+        chunks.append(list(idx))
+        return list(idx)
+
+    status = np.array(["ok"] * n)
+    views = [((), ())] * n
+    done = read_again(rec, SimpleNamespace(sample_at=sample_at, name="m"), kin,
                       parts, status, views)
-    assert done.tolist() == list(range(40, 45)) and [i for i, _ in calls] == done.tolist()
-    for i, frame in calls:
+    assert done.tolist() == turned and [i for i, _, _ in calls] == turned
+    assert len(chunks) == 2 and sum(chunks, []) == turned
+    assert all(len(c) <= READ_AGAIN_CHUNK and c == sorted(c) for c in chunks)
+    for i, frame, hint in calls:
         np.testing.assert_allclose(frame, r0, atol=np.radians(0.5))  # the tracked frame
+        # the tracked left wing's span (body frame) as the hint; no right wing, no hint
+        assert set(hint) == {"left"}
+        np.testing.assert_allclose(hint["left"], [0.0, 1.0, 0.0], atol=0.02)
         assert parts[i] is not before[i] and views[i] == (("full",) * 3, ())
-    assert all(parts[i] is before[i] for i in range(80) if i not in range(40, 45))
-    assert views[39] == ((), ())
+    assert all(parts[i] is before[i] for i in range(n) if i not in turned)
+    assert views[24] == ((), ())
 
 
 def test_an_upside_down_reading_is_flagged():
