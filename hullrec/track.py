@@ -97,6 +97,13 @@ class Kinematics:
         Frames whose own dorsal side left the frames around it (:func:`direction_outliers`):
         their roll is interpolated, and their wings were read about hinges that frame's
         own body frame placed (the pipeline reads them again in the tracked one).
+    flipped : numpy.ndarray of bool, shape (n,), optional
+        Frames whose own reading came out reversed, head to tail or dorsal to ventral, where
+        the movie as a whole decided the other way (the per-frame orientation is read from
+        the wings alone, and at a stroke reversal, with the wings together behind the body,
+        they can point either way): their wings were fitted about hinges placed by the
+        reversed frame, up to twice the hinges' distance from the centroid off (the pipeline
+        reads them again in their own frame, turned the movie's way).
     """
 
     position: np.ndarray
@@ -112,6 +119,7 @@ class Kinematics:
     agreement: np.ndarray | None = None
     views: np.ndarray | None = None
     turned: np.ndarray | None = None
+    flipped: np.ndarray | None = None
 
 
 def _stack(parts: Sequence[FrameParts], get) -> np.ndarray:
@@ -501,6 +509,10 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     yb = np.cross(zb, xb)
     rot = np.stack([xb, yb, zb], axis=-1)
     body_ok = np.isfinite(rot).all((1, 2)) & np.isfinite(centroid).all(1)
+    # frames read the other way round than the movie (their wings fitted about hinges that
+    # reversed frame placed)
+    with np.errstate(invalid="ignore"):
+        flipped = body_ok & ((np.sum(axis * xb, 1) < 0) | (np.sum(dorsal * zb, 1) < 0))
     a_is_left = np.sum(normal * yb, 1) > 0
     wing = {}
     for side in ("left", "right"):
@@ -638,7 +650,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
               "right": wing["right"]["count"]}
     return Kinematics(position=pos, yaw=yaw_s, pitch=pitch_s, roll=roll_s, wings=wings_out,
                       quality=quality, counts=counts, hinges=found, span_mm=span_mm,
-                      filled=filled_count, turned=turned)
+                      filled=filled_count, turned=turned, flipped=flipped)
 
 
 def _quality(missing, filled, partial, unseen) -> np.ndarray:

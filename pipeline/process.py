@@ -35,6 +35,7 @@ from tqdm import tqdm
 from calibration.io import atomic_write_text
 from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
 from hullrec.config import ReconstructionConfig
+from hullrec.parts import FrameParts
 from hullrec.reconstruct import (
     VIEWS,
     FrameReconstructor,
@@ -104,9 +105,9 @@ VIEW_BUDGET_BYTES = 256 * 2**20
 
 def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, *,
                       progress: bool = False, hull_dir: Path | None = None):
-    """Run the per-frame chain over a whole movie, then the tracking; the frames whose own
-    body frame left the tracked one are read again in it (:func:`read_again`) and the movie
-    tracked again.
+    """Run the per-frame chain over a whole movie, then the tracking; the frames whose wings
+    were fitted in a wrong body frame (turned away, or reversed) are read again in a right
+    one (:func:`read_again`) and the movie tracked again.
 
     Returns
     -------
@@ -173,6 +174,7 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     partial, unseen = view_flags(status, wing_views)
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
     t_track = time.perf_counter()
+    turned = kin.turned if kin.turned is not None else np.zeros(len(parts), bool)
     again = read_again(rec, movie, kin, parts, status, wing_views, hull_dir=hull_dir)
     if len(again):
         partial, unseen = view_flags(status, wing_views)
@@ -182,10 +184,10 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
                                compare=~np.isin(views, ("cut", "out")), kept=kept)
     kin = replace(_flag_orientation(kin), views=views)
     if len(again):
-        # their body frame is the one interpolated from the frames around them (a frame the
-        # checks found suspect stays suspect)
+        # a frame turned away: its body frame is the one interpolated from the frames around
+        # it (a frame the checks found suspect stays suspect)
         q = kin.quality["body"].copy()
-        took = again[np.isin(q[again], ("measured", "partial"))]
+        took = again[turned[again] & np.isin(q[again], ("measured", "partial"))]
         q[took] = "filled"
         kin = replace(kin, quality={**kin.quality, "body": q},
                       filled={**kin.filled, "body": kin.filled["body"] + len(took)})
@@ -198,21 +200,31 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
 
 def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: list,
                status, wing_views: list, *, hull_dir: Path | None = None) -> np.ndarray:
-    """Read the frames whose own dorsal side left the tracked one again in the tracked frame.
+    """Read the frames whose wings were fitted in a wrong body frame again in a right one.
 
-    Such a frame (``kin.turned``, :func:`hullrec.track.direction_outliers`) had its wings
-    split by its own sagittal plane and fitted about the hinges its own body frame placed.
-    It is reconstructed again in the tracked body frame, with the tracked wing spans as the
-    fit's second start. ``parts`` and ``wing_views`` are updated in place; returns the
-    indices of the frames replaced (their body frame is then the tracked one, interpolated
-    from the frames around them: :func:`reconstruct_movie` marks their body ``filled``).
+    A frame whose own dorsal side left the tracked one (``kin.turned``,
+    :func:`hullrec.track.direction_outliers`) had its wings split by its own sagittal plane
+    and fitted about the hinges its own body frame placed: it is reconstructed again in the
+    tracked body frame (interpolated from the frames around it; :func:`reconstruct_movie`
+    marks its body ``filled``). A frame read head to tail or dorsal to ventral where the
+    movie decided the other way (``kin.flipped``) had its wings fitted about hinges on the
+    wrong side of its centroid: it is reconstructed again in its own body frame, turned the
+    movie's way (its body stays its own measurement). Either way the tracked wing spans are
+    the fit's second start (a reconstructor without hinges fits no wings: its reversed
+    frames are left as they are). ``parts`` and ``wing_views`` are updated in place; returns
+    the indices of the frames replaced.
     """
-    turned = kin.turned if kin.turned is not None else np.zeros(len(parts), bool)
-    todo = np.flatnonzero(turned & np.isin(status, MEASURED)
+    none = np.zeros(len(parts), bool)
+    turned = kin.turned if kin.turned is not None else none
+    flipped = kin.flipped if kin.flipped is not None and \
+        getattr(rec, "hinges", None) is not None else none
+    todo = np.flatnonzero((turned | flipped) & np.isin(status, MEASURED)
                           & np.isfinite(kin.roll) & np.isfinite(kin.pitch))
     if not len(todo):
         return todo
     rot = body_rotation(kin.yaw, kin.pitch, kin.roll)
+    for i in todo[~turned[todo]]:
+        rot[i] = own_frame(parts[i], rot[i])
     plane = stroke_plane_rotation(np.eye(3), STROKE_PLANE)
     done = []
     # read in ascending runs (a video decodes forward: a frame read alone seeks from the start)
@@ -232,6 +244,19 @@ def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: li
     log.info("%s: %d of %d frames read again in the tracked body frame", movie.name,
              len(done), len(todo))
     return np.array(done, int)
+
+
+def own_frame(parts: FrameParts, tracked: np.ndarray) -> np.ndarray:
+    """A frame's own body frame (its axis and dorsal side) turned to the signs of
+    ``tracked`` (3 × 3, columns ``x_b, y_b, z_b``); ``tracked`` itself where the frame has
+    none."""
+    x, z = np.asarray(parts.axis, float), np.asarray(parts.dorsal, float)
+    if not (np.isfinite(x).all() and np.isfinite(z).all()):
+        return tracked
+    x = x * np.sign(x @ tracked[:, 0] or 1.0)
+    z = z - (z @ x) * x
+    z = z / np.linalg.norm(z) * np.sign(z @ tracked[:, 2] or 1.0)
+    return np.column_stack([x, np.cross(z, x), z])
 
 
 #: Frame statuses whose parts were measured.

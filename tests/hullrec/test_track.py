@@ -300,6 +300,32 @@ def test_track_interpolates_a_dorsal_side_turned_away(rng):
         assert np.max(np.abs(e - eta[list(bad)])) < np.radians(1.0)
 
 
+def test_frames_read_the_other_way_round_are_flagged_flipped(rng):
+    """Frames whose own reading is reversed head to tail (axis and sagittal normal turned
+    round) or dorsal to ventral (dorsal side and normal turned round) in a movie that reads
+    the other way: flagged ``flipped``, and only those; the tracking turns them the movie's
+    way, so they are not ``turned`` and their body is unchanged."""
+    parts, (yaw, pitch, roll, _, _), hinge = _parts(160, rng)
+    # each frame read as the movie reads (the fixture's axes are unsigned)
+    parts = [replace(p, axis=-p.axis) if k % 2 == 0 else p for k, p in enumerate(parts)]
+    signed = list(parts)
+    head, back = range(40, 44), range(90, 93)
+    for i in head:
+        p = parts[i]
+        parts[i] = replace(p, axis=-p.axis, sag_normal=-p.sag_normal)
+    for i in back:
+        p = parts[i]
+        parts[i] = replace(p, dorsal=-p.dorsal, sag_normal=-p.sag_normal)
+    k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
+    assert np.flatnonzero(k.flipped).tolist() == [*head, *back]
+    assert not k.turned[[*head, *back]].any()
+    inner = slice(5, -5)
+    for got, want in ((k.yaw, yaw), (k.pitch, pitch), (k.roll, roll)):
+        np.testing.assert_allclose(got[inner], np.broadcast_to(want, got.shape)[inner],
+                                   atol=np.radians(0.5))
+    assert not track(signed, 8000.0, ReconstructionConfig(), hinges=hinge).flipped.any()
+
+
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="voxel_mm"):
         ReconstructionConfig(voxel_mm=-1)

@@ -395,7 +395,7 @@ def test_frames_turned_away_are_read_again_in_the_tracked_frame():
     done = read_again(rec, SimpleNamespace(sample_at=sample_at, name="m"), kin,
                       parts, status, views)
     assert done.tolist() == turned and [i for i, _, _ in calls] == turned
-    assert len(chunks) == 2 and sum(chunks, []) == turned
+    assert len(chunks) == 2 and [i for c in chunks for i in c] == turned
     assert all(len(c) <= READ_AGAIN_CHUNK and c == sorted(c) for c in chunks)
     for i, frame, hint in calls:
         np.testing.assert_allclose(frame, r0, atol=np.radians(0.5))  # the tracked frame
@@ -405,6 +405,65 @@ def test_frames_turned_away_are_read_again_in_the_tracked_frame():
         assert parts[i] is not before[i] and views[i] == (("full",) * 3, ())
     assert all(parts[i] is before[i] for i in range(n) if i not in turned)
     assert views[24] == ((), ())
+
+
+def test_frames_read_reversed_are_read_again_in_their_own_frame_turned():
+    """Frames read head to tail or dorsal to ventral where the movie reads the other way
+    (``flipped``) had their wings fitted about hinges on the wrong side: they are read again
+    in their own body frame turned the movie's way (not the tracked one: their body is their
+    own measurement), and only by a reconstructor that fits wings (has hinges)."""
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    from hullrec.angles import body_rotation
+    from hullrec.config import ReconstructionConfig
+    from hullrec.parts import FrameParts, WingPart
+    from hullrec.reconstruct import FrameResult
+    from hullrec.track import track
+    from pipeline.process import read_again
+
+    r0 = body_rotation(0.3, 0.5, 0.1)
+    c0 = np.array([1.0, 2.0, 3.0])
+    wing = WingPart(800, c0 + r0 @ [0.5, 2.5, 0.4], r0[:, 1], c0 + r0 @ [0.5, 0.4, 0.4],
+                    r0[:, 0], score=0.8)
+
+    def parts_in(r):
+        return FrameParts(c0, r[:, 0], r[:, 1], r[:, 2], True, 5000, 100, wing,
+                          WingPart.missing())
+
+    n = 120
+    parts = [parts_in(r0) for _ in range(n)]
+    # each reversed frame's own reading is 3° off in yaw (the tracked frame is not)
+    off = Rotation.from_rotvec(np.radians(3.0) * r0[:, 2]).as_matrix() @ r0
+    head, back = list(range(30, 34)), list(range(70, 73))
+    for i in head:
+        parts[i] = parts_in(off * [-1, -1, 1])
+    for i in back:
+        parts[i] = parts_in(off * [1, -1, -1])
+    hinges = {"left": np.array([0.5, 0.3, 0.4]), "right": np.array([0.5, -0.3, 0.4])}
+    kin = track(parts, 8000.0, ReconstructionConfig(), hinges=hinges)
+    assert np.flatnonzero(kin.flipped).tolist() == head + back and not kin.turned.any()
+    calls = []
+
+    class Rec:
+        def __init__(self, hinges):
+            self.hinges = hinges
+
+        def __call__(self, frames, *, frame=None, wing_hint=None, keep_hull=False):
+            calls.append((frames, frame))
+            return FrameResult(parts_in(frame), "ok", c0, wing_views=(("full",) * 3, ()))
+
+    movie = SimpleNamespace(sample_at=lambda idx: list(idx), name="m")
+    status, views = np.array(["ok"] * n), [((), ())] * n
+    before = list(parts)
+    assert not len(read_again(Rec(None), movie, kin, parts, status, views))
+    assert not calls and parts == before
+    done = read_again(Rec(hinges), movie, kin, parts, status, views)
+    assert done.tolist() == head + back and [i for i, _ in calls] == done.tolist()
+    for _, frame in calls:
+        np.testing.assert_allclose(frame, off, atol=1e-9)  # its own, turned round
+    assert all(parts[i] is before[i] for i in range(n) if i not in done)
 
 
 def test_an_upside_down_reading_is_flagged():
