@@ -458,13 +458,16 @@ class FrameReconstructor:
                                      hinge + np.linalg.norm(tip - hinge) * guess, **fit)
                     if again[1] and again[1][0][1] > found[0][1]:
                         moved, found = again
+            # the silhouettes set the span's direction, the hull its length
+            reach = np.linalg.norm(w.tip - hinge)
             if found:
-                # the silhouettes set the span's direction, the hull its length
                 span = moved - hinge
-                w = replace(w, tip=hinge + np.linalg.norm(w.tip - hinge) * span
-                            / np.linalg.norm(span), chord=found[0][0], score=found[0][1])
+                w = replace(w, tip=hinge + reach * span / np.linalg.norm(span),
+                            chord=found[0][0], score=found[0][1])
             if len(found) > 1:
-                w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
+                span = found[1][2] - hinge
+                w = replace(w, alt_chord=found[1][0], alt_score=found[1][1],
+                            alt_tip=hinge + reach * span / np.linalg.norm(span))
             out[key] = w
         return replace(parts, a=out["a"], b=out["b"])
 

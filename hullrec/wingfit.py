@@ -284,16 +284,16 @@ def _candidates(found, n: int, coarse_deg: float, fine_deg: float,
     return _distinct(out, n, min_separation_deg)
 
 
-def _distinct(cands: list, n: int, min_separation_deg: float) -> list[tuple[np.ndarray, float]]:
-    """The best ``n`` of ``(chord, score)`` candidates, best first, each at least
+def _distinct(cands: list, n: int, min_separation_deg: float) -> list[tuple]:
+    """The best ``n`` of ``(chord, score, ...)`` candidates, best first, each at least
     ``min_separation_deg`` from every better one as an axis (a chord and its reverse are
     one wing plane, which the tracking reads as one wing pitch): two peaks refined each
     within its own range can end on the same one."""
     out = []
-    for c, sc in sorted(cands, key=lambda cs: -cs[1]):
-        if all(np.degrees(np.arccos(min(1.0, abs(float(np.dot(c, k)))))) >= min_separation_deg
-               for k, _ in out):
-            out.append((c, sc))
+    for cand in sorted(cands, key=lambda cs: -cs[1]):
+        if all(np.degrees(np.arccos(min(1.0, abs(float(np.dot(cand[0], k[0])))))) >=
+               min_separation_deg for k in out):
+            out.append(cand)
         if len(out) == n:
             break
     return out
@@ -341,7 +341,8 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
     list of (chord, score)
         As :func:`fit_wing`.
     """
-    return fit_wing(projections, full, dark, root, tip, max_shift_mm=0.0, **kw)[1]
+    return [(c, sc) for c, sc, _ in
+            fit_wing(projections, full, dark, root, tip, max_shift_mm=0.0, **kw)[1]]
 
 
 def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
@@ -361,9 +362,10 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     edge-on), the silhouettes place it better. A pattern search moves the tip along the best
     chord and along the wing's normal (a 3 × 3 grid ``step`` apart; the root and the span's
     length fixed) and turns the chord by ``turn_deg`` either way, to the best of these until
-    the current pose is best, then with the next, smaller step of ``steps_mm``; runners-up
-    scoring within 5 % of the best are searched from too, and the search ending best sets the
-    span. The chord and the runners-up are then refined about it.
+    the current pose is best, then with the next, smaller step of ``steps_mm``. Each
+    rotation is searched so, each for its own span (two rotations that end within
+    ``min_separation_deg`` of each other count as one), and refined about it: the best sets
+    the wing's span, and a runner-up keeps its own (its score is then a fair comparison).
 
     Parameters
     ----------
@@ -396,8 +398,8 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     Returns
     -------
     tip : numpy.ndarray, shape (3,)
-        The wing's tip, at the distance of ``tip`` from ``root``.
-    list of (chord, score)
+        The wing's tip, at the distance of ``tip`` from ``root`` (the best rotation's).
+    list of (chord, score, tip)
         Best first. ``chord``: unit vector (trailing to leading edge), orthogonal to the
         returned span; ``score``: mean F1 over cameras, each weighted by the share of the
         candidate it sees clear of the body (0..1). Empty if nothing to fit.
@@ -411,17 +413,20 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     cands = _candidates(found, n + 2 if n > 1 else n, coarse_deg, fine_deg,
                         min_separation_deg)
     if not cands or max_shift_mm <= 0 or not len(steps_mm):
-        return tip, cands[:n]
+        return tip, [(c, sc, tip) for c, sc in cands[:n]]
     score, s0 = found[0], found[1]
-    # from the best rotation, and from any runner-up nearly as good (the tip of a hull can
-    # favour the mirror rotation): the search that ends best sets the span
-    searched = [(i, _move_span(score, root, tip, s0, c, sc, steps_mm, max_shift_mm, turn_deg))
-                for i, (c, sc) in enumerate(cands[:n]) if sc >= 0.95 * cands[0][1]]
-    won, (span, chord, _) = max(searched, key=lambda r: r[1][2])
+    length = np.linalg.norm(tip - root)
+    # each rotation searched for its own span: the hull's tip can favour the mirror rotation,
+    # and a rotation scored about the span another one moved to is judged on that one's
+    # terms (at a stroke reversal, where the two wings meet, the mirror then outscored the
+    # true rotation, which about its own span fits better)
     out = []
-    for c, _ in cands:  # every rotation, refined about that span
-        c = c - np.dot(c, span) * span
-        out.append(_best_turn(score, span, c / np.linalg.norm(c), turn_deg, fine_deg))
-    out[won] = max(out[won], _best_turn(score, span, chord, turn_deg, fine_deg),
-                   key=lambda cs: cs[1])
-    return root + np.linalg.norm(tip - root) * span, _distinct(out, n, min_separation_deg)
+    for c, sc in cands:  # (the spare peaks for two that end on one)
+        span, chord, _ = _move_span(score, root, tip, s0, c, sc, steps_mm, max_shift_mm,
+                                    turn_deg)
+        chord, sc = _best_turn(score, span, chord, turn_deg, fine_deg)
+        out.append((chord, sc, root + length * span))
+        if len(_distinct(out, n, min_separation_deg)) == n:
+            break
+    best = _distinct(out, n, min_separation_deg)
+    return best[0][2], best
