@@ -224,7 +224,7 @@ def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: li
         return todo
     rot = body_rotation(kin.yaw, kin.pitch, kin.roll)
     for i in todo[~turned[todo]]:
-        rot[i] = own_frame(parts[i], rot[i])
+        rot[i] = _own_frame(parts[i], rot[i])
     plane = stroke_plane_rotation(np.eye(3), STROKE_PLANE)
     done = []
     # read in ascending runs (a video decodes forward: a frame read alone seeks from the start)
@@ -246,7 +246,7 @@ def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: li
     return np.array(done, int)
 
 
-def own_frame(parts: FrameParts, tracked: np.ndarray) -> np.ndarray:
+def _own_frame(parts: FrameParts, tracked: np.ndarray) -> np.ndarray:
     """A frame's own body frame (its axis and dorsal side) turned to the signs of
     ``tracked`` (3 × 3, columns ``x_b, y_b, z_b``); ``tracked`` itself where the frame has
     none."""
