@@ -617,24 +617,26 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
             angles.append((phi_k, theta_k))
         cand = np.column_stack(etas)
         score = np.column_stack([w["score"], w["alt_score"]])
-        phi = angles[0][0]
-        # the stroke's outliers are taken out here, before the pitch is chosen: the prior
-        # reads its rate, and one stroke outlier at a reversal turns that rate round and with
-        # it the prior on a correct candidate. It lives in the wing's sweep, [-90°, 270°): a
-        # wing cannot point across the body to the other side, so read there it is
-        # continuous and needs no unwrapping (which across a gap in a fast stroke cannot
-        # tell which way it went round)
-        phi_clean[side] = _clean(_sweep(np.where(ok, phi, np.nan)), cfg, fps, "savgol",
-                                 window=bw, trend=True, smooth=False)
-        prior = leading_edge_prior(cand, phi_clean[side][0], cfg.leading_edge_weight)
+
+        def stroke(phi, ok=ok):
+            """The stroke with its outliers out, gaps filled, not smoothed. It lives in the
+            wing's sweep, [-90°, 270°): a wing cannot point across the body to the other
+            side, so read there it is continuous and needs no unwrapping (which across a gap
+            in a fast stroke cannot tell which way it went round)."""
+            return _clean(_sweep(np.where(ok, phi, np.nan)), cfg, fps, "savgol", window=bw,
+                          trend=True, smooth=False)
+
+        # the stroke's outliers are taken out before the pitch is chosen: the prior reads its
+        # rate (of the best rotation's span), and one stroke outlier at a reversal turns that
+        # rate round and with it the prior on a correct candidate
+        prior = leading_edge_prior(cand, stroke(angles[0][0])[0], cfg.leading_edge_weight)
         pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight, prior=prior,
                                     jump=cfg.jump_weight, curvature=cfg.curvature_weight,
                                     max_gap=cfg.max_gap_frames)
         eta = np.take_along_axis(cand, pick[:, None], 1)[:, 0]
         # the stroke and deviation of the span the chosen rotation was fitted about
         phi, theta = (np.where(pick == 1, a1, a0) for a0, a1 in zip(*angles, strict=True))
-        phi_clean[side] = _clean(_sweep(np.where(ok, phi, np.nan)), cfg, fps, "savgol",
-                                 window=bw, trend=True, smooth=False)
+        phi_clean[side] = stroke(phi)
         wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
         wing[side]["ok"] = ok
 

@@ -352,7 +352,7 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
              min_separation_deg: float = 20.0, samples: int = 128, max_pixels: int = 800,
              max_shift_mm: float = 0.2,
              steps_mm: Sequence[float] = (0.08, 0.04, 0.02),
-             turn_deg: float = 4.0) -> tuple[np.ndarray, list[tuple[np.ndarray, float]]]:
+             turn_deg: float = 4.0) -> tuple[np.ndarray, list[tuple]]:
     """A wing's span and its rotations about it that fit the silhouettes.
 
     The chord is swept through a full turn about the span ``root``–``tip``; some views leave
@@ -363,9 +363,11 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     chord and along the wing's normal (a 3 × 3 grid ``step`` apart; the root and the span's
     length fixed) and turns the chord by ``turn_deg`` either way, to the best of these until
     the current pose is best, then with the next, smaller step of ``steps_mm``. Each
-    rotation is searched so, each for its own span (two rotations that end within
-    ``min_separation_deg`` of each other count as one), and refined about it: the best sets
-    the wing's span, and a runner-up keeps its own (its score is then a fair comparison).
+    rotation is searched so, each for its own span, and refined about it (from where the
+    search ended and from where it began, the better kept): the best sets the wing's span,
+    and a runner-up keeps its own (its score is then a fair comparison). Two rotations that
+    end within ``min_separation_deg`` of each other count as one, and the next peak is
+    searched in its place.
 
     Parameters
     ----------
@@ -400,9 +402,12 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     tip : numpy.ndarray, shape (3,)
         The wing's tip, at the distance of ``tip`` from ``root`` (the best rotation's).
     list of (chord, score, tip)
-        Best first. ``chord``: unit vector (trailing to leading edge), orthogonal to the
-        returned span; ``score``: mean F1 over cameras, each weighted by the share of the
-        candidate it sees clear of the body (0..1). Empty if nothing to fit.
+        Best first. ``chord``: unit vector (trailing to leading edge), orthogonal to its own
+        span ``tip - root``; ``score``: mean F1 over cameras, each weighted by the share of
+        the candidate it sees clear of the body (0..1); ``tip``: the end of the span it was
+        fitted about, at the distance of the given ``tip`` from ``root`` (the given ``tip``
+        itself with ``max_shift_mm`` 0; the first candidate's is the returned ``tip``).
+        Empty if nothing to fit.
     """
     found = _scorer(projections, full, dark, root, tip, planform=planform, other=other,
                     samples=samples, max_pixels=max_pixels,
@@ -421,10 +426,14 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     # terms (at a stroke reversal, where the two wings meet, the mirror then outscored the
     # true rotation, which about its own span fits better)
     out = []
-    for c, sc in cands:  # (the spare peaks for two that end on one)
+    for c, sc in cands:  # (the spare peaks only while two have ended on one)
         span, chord, _ = _move_span(score, root, tip, s0, c, sc, steps_mm, max_shift_mm,
                                     turn_deg)
-        chord, sc = _best_turn(score, span, chord, turn_deg, fine_deg)
+        # refined about that span from where the search ended and from where it began
+        c = c - np.dot(c, span) * span
+        chord, sc = max(_best_turn(score, span, c / np.linalg.norm(c), turn_deg, fine_deg),
+                        _best_turn(score, span, chord, turn_deg, fine_deg),
+                        key=lambda cs: cs[1])
         out.append((chord, sc, root + length * span))
         if len(_distinct(out, n, min_separation_deg)) == n:
             break

@@ -35,10 +35,11 @@ from tqdm import tqdm
 from calibration.io import atomic_write_text
 from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
 from hullrec.config import ReconstructionConfig
-from hullrec.parts import FrameParts
+from hullrec.parts import FrameParts, WingPart
 from hullrec.reconstruct import (
     VIEWS,
     FrameReconstructor,
+    body_rotation_of,
     fit_reconstructor,
     predict_span,
     wing_constrained,
@@ -211,8 +212,9 @@ def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: li
     wrong side of its centroid: it is reconstructed again in its own body frame, turned the
     movie's way (its body stays its own measurement). Either way the tracked wing spans are
     the fit's second start (a reconstructor without hinges fits no wings: its reversed
-    frames are left as they are). ``parts`` and ``wing_views`` are updated in place; returns
-    the indices of the frames replaced.
+    frames are left as they are), and a frame whose second reading fails keeps its body but
+    loses its wings. ``parts`` and ``wing_views`` are updated in place; returns the indices
+    of the frames replaced.
     """
     none = np.zeros(len(parts), bool)
     turned = kin.turned if kin.turned is not None else none
@@ -241,22 +243,26 @@ def read_again(rec: FrameReconstructor, movie: Movie, kin: Kinematics, parts: li
                 done.append(i)
                 if hull_dir is not None and r.hull is not None:
                     _save_hull(hull_dir / f"{i:06d}.npz", r)
-    log.info("%s: %d of %d frames read again in the tracked body frame", movie.name,
-             len(done), len(todo))
+            else:  # its wings were fitted about the wrong hinges: not measured
+                p = parts[i]
+                parts[i] = replace(p, a=WingPart.missing(p.a.count),
+                                   b=WingPart.missing(p.b.count))
+    log.info("%s: %d of %d frames read again (%d turned away, in the tracked body frame; "
+             "%d reversed, in their own turned round)", movie.name, len(done), len(todo),
+             int(turned[todo].sum()), int((~turned[todo]).sum()))
     return np.array(done, int)
 
 
 def _own_frame(parts: FrameParts, tracked: np.ndarray) -> np.ndarray:
-    """A frame's own body frame (its axis and dorsal side) turned to the signs of
-    ``tracked`` (3 × 3, columns ``x_b, y_b, z_b``); ``tracked`` itself where the frame has
-    none."""
-    x, z = np.asarray(parts.axis, float), np.asarray(parts.dorsal, float)
-    if not (np.isfinite(x).all() and np.isfinite(z).all()):
+    """A frame's own body frame (:func:`hullrec.reconstruct.body_rotation_of`) turned to the
+    signs of ``tracked`` (3 × 3, columns ``x_b, y_b, z_b``); ``tracked`` itself where the
+    frame has none."""
+    r = body_rotation_of(parts)
+    if not np.isfinite(r).all():
         return tracked
-    x = x * np.sign(x @ tracked[:, 0] or 1.0)
-    z = z - (z @ x) * x
-    z = z / np.linalg.norm(z) * np.sign(z @ tracked[:, 2] or 1.0)
-    return np.column_stack([x, np.cross(z, x), z])
+    sx = 1.0 if r[:, 0] @ tracked[:, 0] >= 0 else -1.0
+    sz = 1.0 if r[:, 2] @ tracked[:, 2] >= 0 else -1.0
+    return r * [sx, sx * sz, sz]
 
 
 #: Frame statuses whose parts were measured.

@@ -328,8 +328,9 @@ def test_frames_read_the_other_way_round_are_flagged_flipped(rng):
 
 def test_the_chosen_rotation_brings_the_span_it_was_fitted_about(rng):
     """Where the best-scoring rotation is the mirror image, fitted about a span 6° off in
-    stroke, and the runner-up is the true rotation about the true span: the tracking takes
-    the runner-up by continuity, and with it the stroke and deviation of its own span."""
+    stroke and 4° in deviation, and the runner-up is the true rotation about the true span:
+    the tracking takes the runner-up by continuity, and with it the stroke and deviation of
+    its own span."""
     parts, (yaw, pitch, roll, phi, eta), hinge = _parts(160, rng)
     run = range(62, 66)  # the wing pitch near 140°: its mirror image near 40°
     for i in run:
@@ -337,8 +338,8 @@ def test_the_chosen_rotation_brings_the_span_it_was_fitted_about(rng):
         rsp = stroke_plane_rotation(body_rotation(yaw, pitch[i], roll), np.pi / 4)
         a = p.a
         h = a.tip - 2.4 * a.axis
-        s_off, c_mirror = wing_vectors(phi[i] + np.radians(6.0), 0.0, np.pi - eta[i], rsp,
-                                       "left")
+        s_off, c_mirror = wing_vectors(phi[i] + np.radians(6.0), np.radians(4.0),
+                                       np.pi - eta[i], rsp, "left")
         parts[i] = replace(p, a=replace(a, tip=h + 2.4 * s_off, chord=c_mirror, score=0.95,
                                         alt_chord=a.chord, alt_score=0.9, alt_tip=a.tip))
     k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)

@@ -465,6 +465,19 @@ def test_frames_read_reversed_are_read_again_in_their_own_frame_turned():
         np.testing.assert_allclose(frame, off, atol=1e-9)  # its own, turned round
     assert all(parts[i] is before[i] for i in range(n) if i not in done)
 
+    # a second reading that fails: the frame keeps its body, not its wings (fitted about
+    # the wrong hinges)
+    class Fails(Rec):
+        def __call__(self, frames, **kw):
+            return FrameResult(FrameParts.missing(), "no-body", c0)
+
+    parts = list(before)
+    assert not len(read_again(Fails(hinges), movie, kin, parts, status, views))
+    for i in head + back:
+        assert parts[i].axis is before[i].axis and parts[i].a.count == before[i].a.count
+        assert np.isnan(parts[i].a.tip).all() and np.isnan(parts[i].a.chord).all()
+    assert all(parts[i] is before[i] for i in range(n) if i not in head + back)
+
 
 def test_an_upside_down_reading_is_flagged():
     """The cues disagree when the hinges come out ventral or posterior of the centroid (a
