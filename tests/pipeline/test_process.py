@@ -342,21 +342,11 @@ def test_carve_equals_exhaustive_carve_on_a_fly():
             assert a == b and len(a) > 3000
 
 
-def test_frames_turned_away_are_read_again_in_the_tracked_frame():
-    """Frames whose own dorsal side left the others (``turned``) are reconstructed again in
-    the tracked body frame, and only those, in ascending chunks of at most
-    ``READ_AGAIN_CHUNK`` frames, each with the tracked wing's span as its hint; their parts
-    are replaced."""
-    from types import SimpleNamespace
-
-    from scipy.spatial.transform import Rotation
-
+def _one_wing_fly():
+    """A fly's body frame ``r0`` and centroid ``c0``, and ``parts_in(r)``: its parts read in
+    the body frame ``r`` (pinned, its left wing measured, its right one not)."""
     from hullrec.angles import body_rotation
-    from hullrec.config import ReconstructionConfig
     from hullrec.parts import FrameParts, WingPart
-    from hullrec.reconstruct import FrameResult
-    from hullrec.track import track
-    from pipeline.process import READ_AGAIN_CHUNK, read_again
 
     r0 = body_rotation(0.3, 0.5, 0.1)
     c0 = np.array([1.0, 2.0, 3.0])
@@ -366,6 +356,25 @@ def test_frames_turned_away_are_read_again_in_the_tracked_frame():
     def parts_in(r):
         return FrameParts(c0, r[:, 0], r[:, 1], r[:, 2], True, 5000, 100, wing,
                           WingPart.missing())
+
+    return r0, c0, parts_in
+
+
+def test_frames_turned_away_are_read_again_in_the_tracked_frame():
+    """Frames whose own dorsal side left the others (``turned``) are reconstructed again in
+    the tracked body frame, and only those, in ascending chunks of at most
+    ``READ_AGAIN_CHUNK`` frames, each with the tracked wing's span as its hint; their parts
+    are replaced."""
+    from types import SimpleNamespace
+
+    from scipy.spatial.transform import Rotation
+
+    from hullrec.config import ReconstructionConfig
+    from hullrec.reconstruct import FrameResult
+    from hullrec.track import track
+    from pipeline.process import READ_AGAIN_CHUNK, read_again
+
+    r0, c0, parts_in = _one_wing_fly()
 
     n = 220
     parts = [parts_in(r0) for _ in range(n)]
@@ -416,21 +425,13 @@ def test_frames_read_reversed_are_read_again_in_their_own_frame_turned():
 
     from scipy.spatial.transform import Rotation
 
-    from hullrec.angles import body_rotation
     from hullrec.config import ReconstructionConfig
-    from hullrec.parts import FrameParts, WingPart
+    from hullrec.parts import FrameParts
     from hullrec.reconstruct import FrameResult
     from hullrec.track import track
     from pipeline.process import read_again
 
-    r0 = body_rotation(0.3, 0.5, 0.1)
-    c0 = np.array([1.0, 2.0, 3.0])
-    wing = WingPart(800, c0 + r0 @ [0.5, 2.5, 0.4], r0[:, 1], c0 + r0 @ [0.5, 0.4, 0.4],
-                    r0[:, 0], score=0.8)
-
-    def parts_in(r):
-        return FrameParts(c0, r[:, 0], r[:, 1], r[:, 2], True, 5000, 100, wing,
-                          WingPart.missing())
+    r0, c0, parts_in = _one_wing_fly()
 
     n = 120
     parts = [parts_in(r0) for _ in range(n)]
