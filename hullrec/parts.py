@@ -47,8 +47,7 @@ class WingPart:
     silhouettes (:meth:`hullrec.reconstruct.FrameReconstructor.fit_wings`) its direction from
     the hinge is the fit's, at the same distance. ``score`` is the silhouette fit of the chord
     (0..1, :mod:`hullrec.wingfit`), NaN when the chord comes from the hull alone;
-    ``alt_chord``/``alt_score`` the runner-up rotation, and ``alt_tip`` the tip of the span
-    it was fitted about (NaN: ``tip``'s).
+    ``alt_chord``/``alt_score`` the runner-up rotation.
     """
 
     count: int
@@ -60,7 +59,6 @@ class WingPart:
     score: float = float("nan")
     alt_chord: np.ndarray = field(default_factory=lambda: NAN3.copy())
     alt_score: float = float("nan")
-    alt_tip: np.ndarray = field(default_factory=lambda: NAN3.copy())
 
     @classmethod
     def missing(cls, count: int = 0) -> WingPart:

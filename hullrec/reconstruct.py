@@ -458,17 +458,13 @@ class FrameReconstructor:
                                      hinge + np.linalg.norm(tip - hinge) * guess, **fit)
                     if again[1] and again[1][0][1] > found[0][1]:
                         moved, found = again
-            # the silhouettes set the span's direction, the hull its length
-            reach = np.linalg.norm(w.tip - hinge)
-
-            def at_reach(end, hinge=hinge, reach=reach):
-                return hinge + reach * (end - hinge) / np.linalg.norm(end - hinge)
-
             if found:
-                w = replace(w, tip=at_reach(moved), chord=found[0][0], score=found[0][1])
+                # the silhouettes set the span's direction, the hull its length
+                span = moved - hinge
+                w = replace(w, tip=hinge + np.linalg.norm(w.tip - hinge) * span
+                            / np.linalg.norm(span), chord=found[0][0], score=found[0][1])
             if len(found) > 1:
-                w = replace(w, alt_chord=found[1][0], alt_score=found[1][1],
-                            alt_tip=at_reach(found[1][2]))
+                w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
             out[key] = w
         return replace(parts, a=out["a"], b=out["b"])
 

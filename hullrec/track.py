@@ -478,7 +478,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     sides = {}
     for key in ("a", "b"):
         sides[key] = {f: _stack(parts, lambda p, k=key, f=f: getattr(getattr(p, k), f))
-                      for f in ("tip", "axis", "root", "chord", "alt_chord", "alt_tip")}
+                      for f in ("tip", "axis", "root", "chord", "alt_chord")}
         for f in ("score", "alt_score"):
             sides[key][f] = np.array([getattr(getattr(p, key), f) for p in parts], float)
         sides[key]["count"] = np.array([getattr(p, key).count for p in parts])
@@ -519,7 +519,7 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         pick = a_is_left if side == "left" else ~a_is_left
         wing[side] = {f: np.where(pick[:, None] if sides["a"][f].ndim == 2 else pick,
                                   sides["a"][f], sides["b"][f])
-                      for f in ("tip", "axis", "root", "chord", "alt_chord", "alt_tip", "count",
+                      for f in ("tip", "axis", "root", "chord", "alt_chord", "count",
                                 "score", "alt_score", "partial", "unseen")}
     # 3. the body cleaned and smoothed. A hull whose body holds far more (or fewer) voxels
     # than in the frames around it has something else in it (two overlapping translucent
@@ -600,43 +600,30 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         fitted = np.isfinite(w["score"]) & ok
         if fitted.any():
             ok &= ~(w["score"] < cfg.min_wing_score * np.median(w["score"][fitted]))
-        # each candidate rotation about the span it was fitted about (the runner-up's own,
-        # where it has one)
         s = _unit(span)
-        alt = np.isfinite(w["alt_tip"]).all(1)
-        spans = (s, np.where(alt[:, None], _unit(w["alt_tip"] - hinge_lab), s))
-        etas, angles = [], []
-        for key, s_k in zip(("chord", "alt_chord"), spans, strict=True):
-            c = _unit(w[key] - np.sum(w[key] * s_k, 1, keepdims=True) * s_k)
+        etas = []
+        for key in ("chord", "alt_chord"):
+            c = _unit(w[key] - np.sum(w[key] * s, 1, keepdims=True) * s)
             fin = ok & np.isfinite(c).all(1)
-            phi_k, theta_k, eta = wing_angles(np.where(ok[:, None], s_k, [1.0, 0, 0]),
-                                              np.where(fin[:, None], c, [0, 0, 1.0]), r_sp,
-                                              side)
+            phi, theta, eta = wing_angles(np.where(ok[:, None], s, [1.0, 0, 0]),
+                                          np.where(fin[:, None], c, [0, 0, 1.0]), r_sp, side)
             # leading edge dorsal: eta in (0, 180)
             etas.append(np.where(fin, np.where(eta < 0, eta + np.pi, eta), np.nan))
-            angles.append((phi_k, theta_k))
         cand = np.column_stack(etas)
         score = np.column_stack([w["score"], w["alt_score"]])
-
-        def stroke(phi, ok=ok):
-            """The stroke with its outliers out, gaps filled, not smoothed. It lives in the
-            wing's sweep, [-90°, 270°): a wing cannot point across the body to the other
-            side, so read there it is continuous and needs no unwrapping (which across a gap
-            in a fast stroke cannot tell which way it went round)."""
-            return _clean(_sweep(np.where(ok, phi, np.nan)), cfg, fps, "savgol", window=bw,
-                          trend=True, smooth=False)
-
-        # the stroke's outliers are taken out before the pitch is chosen: the prior reads its
-        # rate (of the best rotation's span), and one stroke outlier at a reversal turns that
-        # rate round and with it the prior on a correct candidate
-        prior = leading_edge_prior(cand, stroke(angles[0][0])[0], cfg.leading_edge_weight)
+        # the stroke's outliers are taken out here, before the pitch is chosen: the prior
+        # reads its rate, and one stroke outlier at a reversal turns that rate round and with
+        # it the prior on a correct candidate. It lives in the wing's sweep, [-90°, 270°): a
+        # wing cannot point across the body to the other side, so read there it is
+        # continuous and needs no unwrapping (which across a gap in a fast stroke cannot
+        # tell which way it went round)
+        phi_clean[side] = _clean(_sweep(np.where(ok, phi, np.nan)), cfg, fps, "savgol",
+                                 window=bw, trend=True, smooth=False)
+        prior = leading_edge_prior(cand, phi_clean[side][0], cfg.leading_edge_weight)
         pick = choose_by_continuity(cand, score, weight=cfg.continuity_weight, prior=prior,
                                     jump=cfg.jump_weight, curvature=cfg.curvature_weight,
                                     max_gap=cfg.max_gap_frames)
         eta = np.take_along_axis(cand, pick[:, None], 1)[:, 0]
-        # the stroke and deviation of the span the chosen rotation was fitted about
-        phi, theta = (np.where(pick == 1, a1, a0) for a0, a1 in zip(*angles, strict=True))
-        phi_clean[side] = stroke(phi)
         wing_angle[side] = [np.where(ok, a, np.nan) for a in (phi, theta, eta)]
         wing[side]["ok"] = ok
 

@@ -284,16 +284,16 @@ def _candidates(found, n: int, coarse_deg: float, fine_deg: float,
     return _distinct(out, n, min_separation_deg)
 
 
-def _distinct(cands: list, n: int, min_separation_deg: float) -> list[tuple]:
-    """The best ``n`` of ``(chord, score, ...)`` candidates, best first, each at least
+def _distinct(cands: list, n: int, min_separation_deg: float) -> list[tuple[np.ndarray, float]]:
+    """The best ``n`` of ``(chord, score)`` candidates, best first, each at least
     ``min_separation_deg`` from every better one as an axis (a chord and its reverse are
     one wing plane, which the tracking reads as one wing pitch): two peaks refined each
     within its own range can end on the same one."""
     out = []
-    for cand in sorted(cands, key=lambda cs: -cs[1]):
-        if all(np.degrees(np.arccos(min(1.0, abs(float(np.dot(cand[0], k[0])))))) >=
-               min_separation_deg for k in out):
-            out.append(cand)
+    for c, sc in sorted(cands, key=lambda cs: -cs[1]):
+        if all(np.degrees(np.arccos(min(1.0, abs(float(np.dot(c, k)))))) >= min_separation_deg
+               for k, _ in out):
+            out.append((c, sc))
         if len(out) == n:
             break
     return out
@@ -341,8 +341,7 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
     list of (chord, score)
         As :func:`fit_wing`.
     """
-    return [(c, sc) for c, sc, _ in
-            fit_wing(projections, full, dark, root, tip, max_shift_mm=0.0, **kw)[1]]
+    return fit_wing(projections, full, dark, root, tip, max_shift_mm=0.0, **kw)[1]
 
 
 def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
@@ -352,7 +351,7 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
              min_separation_deg: float = 20.0, samples: int = 128, max_pixels: int = 800,
              max_shift_mm: float = 0.2,
              steps_mm: Sequence[float] = (0.08, 0.04, 0.02),
-             turn_deg: float = 4.0) -> tuple[np.ndarray, list[tuple]]:
+             turn_deg: float = 4.0) -> tuple[np.ndarray, list[tuple[np.ndarray, float]]]:
     """A wing's span and its rotations about it that fit the silhouettes.
 
     The chord is swept through a full turn about the span ``root``–``tip``; some views leave
@@ -362,12 +361,9 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     edge-on), the silhouettes place it better. A pattern search moves the tip along the best
     chord and along the wing's normal (a 3 × 3 grid ``step`` apart; the root and the span's
     length fixed) and turns the chord by ``turn_deg`` either way, to the best of these until
-    the current pose is best, then with the next, smaller step of ``steps_mm``. Each
-    rotation is searched so, each for its own span, and refined about it (from where the
-    search ended and from where it began, the better kept): the best sets the wing's span,
-    and a runner-up keeps its own (its score is then a fair comparison). Two rotations that
-    end within ``min_separation_deg`` of each other count as one, and the next peak is
-    searched in its place.
+    the current pose is best, then with the next, smaller step of ``steps_mm``; runners-up
+    scoring within 5 % of the best are searched from too, and the search ending best sets the
+    span. The chord and the runners-up are then refined about it.
 
     Parameters
     ----------
@@ -400,14 +396,11 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     Returns
     -------
     tip : numpy.ndarray, shape (3,)
-        The wing's tip, at the distance of ``tip`` from ``root`` (the best rotation's).
-    list of (chord, score, tip)
-        Best first. ``chord``: unit vector (trailing to leading edge), orthogonal to its own
-        span ``tip - root``; ``score``: mean F1 over cameras, each weighted by the share of
-        the candidate it sees clear of the body (0..1); ``tip``: the end of the span it was
-        fitted about, at the distance of the given ``tip`` from ``root`` (the given ``tip``
-        itself with ``max_shift_mm`` 0; the first candidate's is the returned ``tip``).
-        Empty if nothing to fit.
+        The wing's tip, at the distance of ``tip`` from ``root``.
+    list of (chord, score)
+        Best first. ``chord``: unit vector (trailing to leading edge), orthogonal to the
+        returned span; ``score``: mean F1 over cameras, each weighted by the share of the
+        candidate it sees clear of the body (0..1). Empty if nothing to fit.
     """
     found = _scorer(projections, full, dark, root, tip, planform=planform, other=other,
                     samples=samples, max_pixels=max_pixels,
@@ -418,24 +411,17 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     cands = _candidates(found, n + 2 if n > 1 else n, coarse_deg, fine_deg,
                         min_separation_deg)
     if not cands or max_shift_mm <= 0 or not len(steps_mm):
-        return tip, [(c, sc, tip) for c, sc in cands[:n]]
+        return tip, cands[:n]
     score, s0 = found[0], found[1]
-    length = np.linalg.norm(tip - root)
-    # each rotation searched for its own span: the hull's tip can favour the mirror rotation,
-    # and a rotation scored about the span another one moved to is judged on that one's
-    # terms (at a stroke reversal, where the two wings meet, the mirror then outscored the
-    # true rotation, which about its own span fits better)
+    # from the best rotation, and from any runner-up nearly as good (the tip of a hull can
+    # favour the mirror rotation): the search that ends best sets the span
+    searched = [(i, _move_span(score, root, tip, s0, c, sc, steps_mm, max_shift_mm, turn_deg))
+                for i, (c, sc) in enumerate(cands[:n]) if sc >= 0.95 * cands[0][1]]
+    won, (span, chord, _) = max(searched, key=lambda r: r[1][2])
     out = []
-    for c, sc in cands:  # (the spare peaks only while two have ended on one)
-        span, chord, _ = _move_span(score, root, tip, s0, c, sc, steps_mm, max_shift_mm,
-                                    turn_deg)
-        # refined about that span from where the search ended and from where it began
+    for c, _ in cands:  # every rotation, refined about that span
         c = c - np.dot(c, span) * span
-        chord, sc = max(_best_turn(score, span, c / np.linalg.norm(c), turn_deg, fine_deg),
-                        _best_turn(score, span, chord, turn_deg, fine_deg),
-                        key=lambda cs: cs[1])
-        out.append((chord, sc, root + length * span))
-        if len(_distinct(out, n, min_separation_deg)) == n:
-            break
-    best = _distinct(out, n, min_separation_deg)
-    return best[0][2], best
+        out.append(_best_turn(score, span, c / np.linalg.norm(c), turn_deg, fine_deg))
+    out[won] = max(out[won], _best_turn(score, span, chord, turn_deg, fine_deg),
+                   key=lambda cs: cs[1])
+    return root + np.linalg.norm(tip - root) * span, _distinct(out, n, min_separation_deg)

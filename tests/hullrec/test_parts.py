@@ -79,16 +79,9 @@ def test_wing_span_moves_back_onto_the_wing(phi, eta):
         assert _angle_deg(span, s_vec) < 0.25 * before
         assert _angle_deg(found[0][0], c_vec) < 2.5
         assert abs(found[0][0] @ span) < 1e-9
-        # each rotation comes with the span it was searched for (the best's is the tip)
-        np.testing.assert_array_equal(found[0][2], tip)
-        for chord, _, own in found:
-            assert np.linalg.norm(own - hinge) == pytest.approx(np.linalg.norm(start - hinge))
-            assert np.linalg.norm(own - start) <= 0.2 + 1e-9
-            assert abs(chord @ (own - hinge)) < 1e-9
-    # with no shift allowed the span is the one given, for every rotation
+    # with no shift allowed the span is the one given
     tip, found = fit_wing(p, full, dark, hinge, start, max_shift_mm=0.0)
     np.testing.assert_array_equal(tip, start)
-    assert len(found) == 2 and all(np.array_equal(own, start) for _, _, own in found)
 
 
 def test_elongation_tells_a_rod_from_a_ball(rng):

@@ -326,29 +326,6 @@ def test_frames_read_the_other_way_round_are_flagged_flipped(rng):
     assert not track(signed, 8000.0, ReconstructionConfig(), hinges=hinge).flipped.any()
 
 
-def test_the_chosen_rotation_brings_the_span_it_was_fitted_about(rng):
-    """Where the best-scoring rotation is the mirror image, fitted about a span 6° off in
-    stroke and 4° in deviation, and the runner-up is the true rotation about the true span:
-    the tracking takes the runner-up by continuity, and with it the stroke and deviation of
-    its own span."""
-    parts, (yaw, pitch, roll, phi, eta), hinge = _parts(160, rng)
-    run = range(62, 66)  # the wing pitch near 140°: its mirror image near 40°
-    for i in run:
-        p = parts[i]
-        rsp = stroke_plane_rotation(body_rotation(yaw, pitch[i], roll), np.pi / 4)
-        a = p.a
-        h = a.tip - 2.4 * a.axis
-        s_off, c_mirror = wing_vectors(phi[i] + np.radians(6.0), np.radians(4.0),
-                                       np.pi - eta[i], rsp, "left")
-        parts[i] = replace(p, a=replace(a, tip=h + 2.4 * s_off, chord=c_mirror, score=0.95,
-                                        alt_chord=a.chord, alt_score=0.9, alt_tip=a.tip))
-    k = track(parts, 8000.0, ReconstructionConfig(), hinges=hinge)
-    p_, th, e = (x[list(run)] for x in k.wings["left"])
-    assert np.max(np.abs(e - eta[list(run)])) < np.radians(1.0)
-    assert np.max(np.abs(p_ - phi[list(run)])) < np.radians(1.0)
-    assert np.max(np.abs(th)) < np.radians(1.0)
-
-
 def test_config_rejects_bad_values():
     with pytest.raises(ValueError, match="voxel_mm"):
         ReconstructionConfig(voxel_mm=-1)
