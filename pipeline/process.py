@@ -175,7 +175,7 @@ def reconstruct_movie(movie: Movie, config: ReconstructionConfig | None = None, 
     partial, unseen = view_flags(status, wing_views)
     kin = track(parts, movie.fps, cfg, hinges=rec.hinges, partial=partial, unseen=unseen)
     t_track = time.perf_counter()
-    turned = kin.turned if kin.turned is not None else np.zeros(len(parts), bool)
+    turned = kin.turned  # (set by track; read_again may be given kinematics without it)
     again = read_again(rec, movie, kin, parts, status, wing_views, hull_dir=hull_dir)
     if len(again):
         partial, unseen = view_flags(status, wing_views)
