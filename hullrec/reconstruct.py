@@ -40,7 +40,7 @@ from .segment import (
     segment,
 )
 from .track import fit_hinge
-from .wingfit import Planform, fit_wing
+from .wingfit import Planform, fit_wing, posed_outline
 
 __all__ = [
     "VIEWS",
@@ -57,6 +57,7 @@ __all__ = [
     "locate_fly",
     "orient_axis",
     "orient_frames",
+    "outlines_overlap",
     "predict_span",
     "sampled_wings",
     "stroke_plane_normal",
@@ -429,6 +430,15 @@ class FrameReconstructor:
         previous frames predict (body coordinates) and the fitted span lies more than
         ``config.wing_hint_deg`` from it, the wing is fitted again from the predicted span
         and the fit scoring better kept.
+
+        Each wing's first fit leaves out the pixels clearly nearer the other wing's span.
+        Where the two wings overlap in a view (at the stroke's reversals) that rule keeps the
+        pixels of the other wing's chord that lie as near this wing's span, and the fit then
+        favours a rotation that covers them, often the mirror image of the true one. So
+        where the first fits' posed models overlap in any camera (:func:`outlines_overlap`),
+        each wing is fitted again with the other's posed model (its first fit,
+        :func:`hullrec.wingfit.posed_outline`) explaining the pixels inside its projection,
+        and that fit is kept.
         """
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
@@ -436,18 +446,14 @@ class FrameReconstructor:
         sides = {key: side for key, side, _tip, _axis in _body_tips(parts)}
         ends = {key: (parts.centroid + rot @ self.hinges[side], getattr(parts, key).tip)
                 for key, side in sides.items()}
-        out = {}
-        for key, other in (("a", "b"), ("b", "a")):
-            w = getattr(parts, key)
-            if key not in ends:
-                out[key] = w
-                continue
+
+        def fit(key, other, other_outline=None):
             hinge, tip = ends[key]
             # the hull's tip (its farthest voxels, averaged) falls short of the wing's end
             tip = hinge + self.wing_tip_extension * (tip - hinge)
-            fit = dict(planform=self.wing_planform, other=ends.get(other), n=2,
-                       max_shift_mm=self.config.span_shift_mm)
-            moved, found = fit_wing(self.projections, full, dark, hinge, tip, **fit)
+            kw = dict(planform=self.wing_planform, other=ends.get(other),
+                      other_outline=other_outline, n=2, max_shift_mm=self.config.span_shift_mm)
+            moved, found = fit_wing(self.projections, full, dark, hinge, tip, **kw)
             guess = None if hint is None else hint.get(sides[key])
             if found and guess is not None and self.config.wing_hint_deg > 0:
                 guess = rot @ np.asarray(guess, float)
@@ -455,9 +461,29 @@ class FrameReconstructor:
                 if np.degrees(np.arccos(np.clip(span @ guess, -1.0, 1.0))) > \
                         self.config.wing_hint_deg:
                     again = fit_wing(self.projections, full, dark, hinge,
-                                     hinge + np.linalg.norm(tip - hinge) * guess, **fit)
+                                     hinge + np.linalg.norm(tip - hinge) * guess, **kw)
                     if again[1] and again[1][0][1] > found[0][1]:
                         moved, found = again
+            return moved, found
+
+        fits = {key: fit(key, other) for key, other in (("a", "b"), ("b", "a")) if key in ends}
+        posed = {key: posed_outline(self.wing_planform, ends[key][0], (m - ends[key][0])
+                                    / np.linalg.norm(m - ends[key][0]), f[0][0],
+                                    float(np.linalg.norm(m - ends[key][0])))
+                 for key, (m, f) in fits.items() if f}
+        if len(posed) == 2 and outlines_overlap(self.projections, posed["a"], posed["b"]):
+            # where the two models overlap in a view, each wing is fitted again with the
+            # other's posed model explaining its pixels (from the first fits)
+            fits = {key: fit(key, other, posed[other])
+                    for key, other in (("a", "b"), ("b", "a"))}
+        out = {}
+        for key in ("a", "b"):
+            w = getattr(parts, key)
+            if key not in fits:
+                out[key] = w
+                continue
+            moved, found = fits[key]
+            hinge = ends[key][0]
             if found:
                 # the silhouettes set the span's direction, the hull its length
                 span = moved - hinge
@@ -467,6 +493,30 @@ class FrameReconstructor:
                 w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
             out[key] = w
         return replace(parts, a=out["a"], b=out["b"])
+
+
+def outlines_overlap(projections: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
+    """Whether two closed outlines (shape (m, 3), mm, lab frame) overlap in any camera's
+    image (``projections``, shape (n_cams, 3, 4)): their projections, filled, share a
+    pixel."""
+    for p in projections:
+        uv = [(np.c_[o, np.ones(len(o))] @ p.T) for o in (a, b)]
+        uv = [h[:, :2] / h[:, 2:] for h in uv]
+        if not all(np.isfinite(u).all() for u in uv):
+            continue
+        lo = np.floor(np.minimum(uv[0].min(0), uv[1].min(0))) - 1
+        hi = np.ceil(np.maximum(uv[0].max(0), uv[1].max(0))) + 1
+        size = (hi - lo).astype(int)[::-1]
+        if np.any(size > 4096):
+            continue
+        masks = []
+        for u in uv:
+            m = np.zeros(size, np.uint8)
+            cv2.fillPoly(m, [np.rint((u - lo) * 16).astype(np.int32)], 1, shift=4)
+            masks.append(m)
+        if np.any(masks[0] & masks[1]):
+            return True
+    return False
 
 
 def _body_tips(parts: FrameParts) -> list[tuple[str, str, np.ndarray, np.ndarray]]:

@@ -32,7 +32,7 @@ import numpy as np
 
 from .angles import body_rotation, stroke_plane_rotation, wing_vectors
 from .carve import pixels_per_mm
-from .wingfit import Planform
+from .wingfit import Planform, posed_outline
 
 __all__ = ["SUSPECT_MOVIE_SHARE", "SUSPECT_SCORE", "FlyView", "body_template", "check_movie",
            "compared_masks", "frame_agreement", "model_masks", "wing_outlines"]
@@ -152,8 +152,7 @@ def wing_outlines(*, position: np.ndarray, rotation: np.ndarray, wings: dict, hi
             continue
         s, c = wing_vectors(phi, theta, eta, r_sp, side)
         hinge = position + rotation @ np.asarray(hinges[side], float)
-        plan = planform.outline(length, n)
-        out[side] = hinge + plan[:, :1] * s + plan[:, 1:] * c
+        out[side] = posed_outline(planform, hinge, s, c, length, n)
     return out
 
 

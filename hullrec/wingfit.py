@@ -32,9 +32,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import cv2
 import numpy as np
 
-__all__ = ["Planform", "fit_chord", "fit_chords", "fit_wing"]
+__all__ = ["Planform", "fit_chord", "fit_chords", "fit_wing", "posed_outline"]
 
 
 @dataclass(frozen=True)
@@ -98,6 +99,32 @@ class Planform:
                 ("chord_ratio", "leading_edge_fraction", "base_exponent", "tip_exponent")}
 
 
+def posed_outline(planform: Planform, root: np.ndarray, span: np.ndarray, chord: np.ndarray,
+                  length: float, n: int = 24) -> np.ndarray:
+    """The model wing's outline posed in space.
+
+    Parameters
+    ----------
+    planform : Planform
+    root : numpy.ndarray, shape (3,)
+        Hinge (mm).
+    span, chord : numpy.ndarray, shape (3,)
+        Unit vectors along the span (hinge to tip) and across it towards the leading edge.
+    length : float
+        Hinge-to-tip length (mm).
+    n : int
+        Points along each edge.
+
+    Returns
+    -------
+    numpy.ndarray, shape (2 n, 3)
+        :meth:`Planform.outline` in the frame of ``root``, ``span`` and ``chord`` (mm).
+    """
+    plan = planform.outline(length, n)
+    return np.asarray(root, float) + plan[:, :1] * np.asarray(span, float) + \
+        plan[:, 1:] * np.asarray(chord, float)
+
+
 def _profile_table(planform: Planform, n: int = 512) -> np.ndarray:
     """:meth:`Planform.profile` on ``n + 1`` even span fractions (a lookup table)."""
     return planform.profile(np.linspace(0.0, 1.0, n + 1))
@@ -130,14 +157,16 @@ def _segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
 
 
 def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max_pixels,
-            pad_mm=0.0):
+            pad_mm=0.0, other_outline=None):
     """How well wing poses fit the silhouettes, as a function ``score(spans, chords)``.
 
     A pose is a span direction from ``root`` (the length is ``|tip - root|``) and a chord
     orthogonal to it: ``score`` maps arrays of shape (k, 3) of each to scores of shape (k,).
     The cameras are linearised at the wing's centre and its pixels gathered once, for poses
-    whose tip lies within ``pad_mm`` of ``tip``. Returns ``(score, s, u1, u2)`` (``s`` the
-    span of ``tip``, ``u1, u2`` a basis normal to it), or None if there is nothing to fit.
+    whose tip lies within ``pad_mm`` of ``tip``. Pixels nearer ``other``'s span (by half a
+    chord) or inside ``other_outline``'s projection are the other wing's. Returns
+    ``(score, s, u1, u2)`` (``s`` the span of ``tip``, ``u1, u2`` a basis normal to it), or
+    None if there is nothing to fit.
     """
     span = tip - root
     length = np.linalg.norm(span)
@@ -167,6 +196,14 @@ def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max
             # where the wings overlap in this view the pixels belong to both: only pixels
             # clearly nearer the other wing (by half a chord) are left out
             pts = pts[mine <= theirs + b * np.linalg.norm(j, 2)]
+        if other_outline is not None and len(pts):
+            # the other wing's model, posed: its pixels are explained, not this wing's to cover
+            hom = np.c_[other_outline, np.ones(len(other_outline))] @ p.T
+            uv = hom[:, :2] / hom[:, 2:]
+            foot = np.zeros((r1 - r0, c1 - c0), np.uint8)
+            cv2.fillPoly(foot, [np.rint((uv - [c0, r0]) * 16).astype(np.int32)], 1, shift=4)
+            ij = pts.astype(int) - [c0, r0]
+            pts = pts[foot[ij[:, 1], ij[:, 0]] == 0]
         pts = pts - m
         pts = pts[np.sum(pts**2, 1) <= reach**2]
         if len(pts) > max_pixels:  # recall is a share: an even subsample measures it as well
@@ -346,7 +383,7 @@ def fit_chords(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequen
 
 def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence[np.ndarray],
              root: np.ndarray, tip: np.ndarray, *, planform: Planform = Planform(),
-             other=None, n: int = 2,
+             other=None, other_outline: np.ndarray | None = None, n: int = 2,
              coarse_deg: float = 10.0, fine_deg: float = 2.0,
              min_separation_deg: float = 20.0, samples: int = 128, max_pixels: int = 800,
              max_shift_mm: float = 0.2,
@@ -378,6 +415,13 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     other : (root, tip) of the other wing, optional
         Silhouette pixels nearer (by more than half a chord) to the other wing's span, in the
         image, are not this wing's.
+    other_outline : numpy.ndarray, shape (m, 3), optional
+        The other wing's model, posed (a closed outline, mm, lab frame; e.g.
+        :func:`posed_outline`): silhouette pixels inside its projection are explained by it
+        and left out of this wing's recall. Where the two wings overlap in a view (at the
+        stroke's reversals) the rule by distance keeps the pixels of the other wing's chord
+        that lie as near this wing's span, and this wing's fit then favours a rotation that
+        covers them: the mirror image of the true one.
     n : int
         Candidates returned at most (distinct local maxima, ``min_separation_deg`` apart).
     coarse_deg, fine_deg : float
@@ -404,7 +448,7 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     """
     found = _scorer(projections, full, dark, root, tip, planform=planform, other=other,
                     samples=samples, max_pixels=max_pixels,
-                    pad_mm=max_shift_mm)
+                    pad_mm=max_shift_mm, other_outline=other_outline)
     if found is None:
         return tip, []
     # spare peaks for the runners-up: refined, two of them can end on one

@@ -440,3 +440,76 @@ def test_a_wing_is_fitted_again_from_the_predicted_span(rng):
     assert s_kept >= s_plain
     np.testing.assert_allclose(wing_spans(hinted, recon.hinges)["left"],
                                (hinted.a.tip - root) / np.linalg.norm(hinted.a.tip - root))
+
+
+def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(monkeypatch):
+    """Where the two first fits' posed models overlap in a view, each wing is fitted again
+    with the other's posed model (its first fit) explaining its pixels, and that fit is kept;
+    where they overlap in no view, each wing is fitted once. ``outlines_overlap``: an outline
+    overlaps itself, not a copy moved well clear of it in every view."""
+    from calibration.synthetic import lab_rig
+    from hullrec import reconstruct
+    from hullrec.carve import projection_matrices
+    from hullrec.config import ReconstructionConfig
+    from hullrec.parts import NAN3, FrameParts, WingPart
+    from hullrec.reconstruct import FrameReconstructor, outlines_overlap
+    from hullrec.wingfit import Planform, posed_outline
+
+    from .test_wingfit import _silhouettes
+
+    rig = lab_rig(seed=7, size=(400, 400), mm_per_px=0.015)
+    p = projection_matrices(rig.dlt)
+    planform = Planform(0.3, 0.2, 0.6, 0.7)
+    square = posed_outline(planform, np.zeros(3), np.array([1.0, 0, 0]),
+                           np.array([0, 1.0, 0]), 1.0)
+    assert outlines_overlap(p, square, square)
+    assert not outlines_overlap(p, square, square + 3.0)
+    hinges = {"left": np.array([0.3, 0.3, 0.2]), "right": np.array([0.3, -0.3, 0.2])}
+    recon = FrameReconstructor(projections=p, R_up=np.eye(3), segmenters=(),
+                               config=ReconstructionConfig(), names=("a", "b", "c"),
+                               hinges=hinges, planform=planform, tip_extension=1.0)
+    calls = []
+    real = reconstruct.fit_wing
+
+    def spy(*args, **kw):
+        out = real(*args, **kw)
+        calls.append((kw.get("other_outline"), out))
+        return out
+
+    monkeypatch.setattr(reconstruct, "fit_wing", spy)
+    centroid = np.array([-0.3, -0.4, 0.1])
+    for spans, together in ((([0.9, 0.3, 0.1], [0.9, -0.3, 0.1]), True),
+                            (([-0.5, 0.6, 0.6], [0.5, -0.6, -0.6]), False)):
+        masks = []
+        for side, span in zip(("left", "right"), spans, strict=True):
+            s = np.asarray(span) / np.linalg.norm(span)
+            e1 = np.cross(s, [0.0, 0.0, 1.0])
+            masks.append(_silhouettes(p, planform, centroid + hinges[side], 2.0 * s,
+                                      e1 / np.linalg.norm(e1), (400, 400)))
+        full = [a | b for a, b in zip(masks[0][0], masks[1][0], strict=True)]
+        tips = [centroid + hinges[side] + 2.0 * np.asarray(span) / np.linalg.norm(span)
+                for side, span in zip(("left", "right"), spans, strict=True)]
+        parts = FrameParts(centroid, np.array([1.0, 0, 0]), np.array([0, 1.0, 0]),
+                           np.array([0, 0, 1.0]), False, 1000, 0,
+                           *(WingPart(500, t, (t - centroid) / np.linalg.norm(t - centroid),
+                                      centroid, NAN3) for t in tips),
+                           symmetry_normal=np.array([0, 1.0, 0]))
+        calls.clear()
+        out = recon.fit_wings(parts, full, masks[0][1])
+        first = calls[:2]
+        assert all(o is None for o, _ in first)
+        posed = [posed_outline(planform, centroid + hinges[side], (m - centroid - hinges[side])
+                               / np.linalg.norm(m - centroid - hinges[side]), f[0][0],
+                               float(np.linalg.norm(m - centroid - hinges[side])))
+                 for side, (_, (m, f)) in zip(("left", "right"), first, strict=True)]
+        assert outlines_overlap(p, *posed) == together
+        if together:
+            assert len(calls) == 4
+            np.testing.assert_allclose(calls[2][0], posed[1])
+            np.testing.assert_allclose(calls[3][0], posed[0])
+            np.testing.assert_allclose(out.a.chord, calls[2][1][1][0][0])
+            np.testing.assert_allclose(out.b.chord, calls[3][1][1][0][0])
+            assert out.a.score == calls[2][1][1][0][1]
+        else:
+            assert len(calls) == 2
+            np.testing.assert_allclose(out.a.chord, first[0][1][1][0][0])

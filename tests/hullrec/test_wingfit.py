@@ -91,3 +91,58 @@ def test_candidates_are_distinct_wing_planes(rng):
     got = _distinct([cands[i] for i in order], 2, 20.0)
     assert [sc for _, sc in got] == [0.8, 0.6]
     assert len(_distinct([(a, 0.8), (turned, 0.7)], 2, 20.0)) == 1
+
+
+
+def test_the_other_wings_posed_model_explains_its_pixels(rng):
+    """Pixels inside the projection of the other wing's posed model are left out of this
+    wing's fit: with the other wing in the views, two and a half chords beside this one (out of
+    reach of any of its rotations, and no rule by distance), the fit with the other's outline
+    is the fit without the other wing at all, to rounding; without it the other wing's pixels
+    count as missed. ``posed_outline`` is the planform's outline in the frame of hinge, span
+    and chord. (The other wing's outline, ``cover``, is a little wider than the drawn wing, so
+    that its rasterised edge is inside.)"""
+    from hullrec.reconstruct import outlines_overlap
+    from hullrec.wingfit import fit_wing, posed_outline
+
+    rig = lab_rig(seed=3, size=(400, 400), mm_per_px=0.015)
+    p = projection_matrices(rig.dlt)
+    plan = Planform(0.3, 0.2, 0.6, 0.7)
+    s = np.array([0.2, 0.95, 0.25]) / np.linalg.norm([0.2, 0.95, 0.25])
+    e1 = np.cross(s, [0.0, 0.0, 1.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(s, e1)
+    length = 2.2
+    root = np.array([-0.2, -1.0, -0.2])
+    outline = posed_outline(plan, root, s, e1, length, n=30)
+    np.testing.assert_allclose((outline - root) @ s, plan.outline(length, 30)[:, 0], atol=1e-12)
+    np.testing.assert_allclose((outline - root) @ e1, plan.outline(length, 30)[:, 1],
+                               atol=1e-12)
+    np.testing.assert_allclose((outline - root) @ e2, 0.0, atol=1e-12)
+    # where any rotation of this wing reaches, in any view
+    reach = [posed_outline(Planform(0.7, 0.5), root - 0.05 * s, s, np.cos(a) * e1 + np.sin(a) * e2,
+                           length + 0.1) for a in np.linspace(0, np.pi, 12, endpoint=False)]
+    for psi, chi, side in rng.uniform(0, 2 * np.pi, (1, 3)):
+        chord = np.cos(psi) * e1 + np.sin(psi) * e2
+        theirs = np.cos(chi) * e1 + np.sin(chi) * e2
+        for turn in side + np.linspace(0, 2 * np.pi, 24, endpoint=False):
+            away = np.cos(turn) * e1 + np.sin(turn) * e2
+            other_root = root + 2.5 * plan.chord_ratio * length * away + 0.3 * s
+            cover = posed_outline(Planform(0.45, 0.3, 0.3, 0.3), other_root - 0.1 * s, s,
+                                  theirs, 0.6 * length + 0.2)
+            if not any(outlines_overlap(p, cover, r) for r in reach):
+                break  # beside this wing in every view
+        else:
+            raise AssertionError("no place beside the wing in every view")
+        mine = _silhouettes(p, plan, root, length * s, chord, (400, 400))
+        other = _silhouettes(p, plan, other_root, 0.6 * length * s, theirs, (400, 400))
+        full = [a | b for a, b in zip(mine[0], other[0], strict=True)]
+        fit = dict(planform=plan, max_shift_mm=0.0)
+        _, alone = fit_wing(p, *mine, root, root + length * s, **fit)
+        _, explained = fit_wing(p, full, mine[1], root, root + length * s,
+                                other_outline=cover, **fit)
+        _, missed = fit_wing(p, full, mine[1], root, root + length * s, **fit)
+        assert np.degrees(np.arccos(np.clip(alone[0][0] @ chord, -1, 1))) < 3.0
+        np.testing.assert_allclose(explained[0][0], alone[0][0], atol=1e-9)
+        assert explained[0][1] == pytest.approx(alone[0][1], abs=1e-9)
+        assert missed[0][1] < alone[0][1] - 1e-3
