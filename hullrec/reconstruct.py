@@ -436,9 +436,12 @@ class FrameReconstructor:
         pixels of the other wing's chord that lie as near this wing's span, and the fit then
         favours a rotation that covers them, often the mirror image of the true one. So
         where the first fits' posed models overlap in any camera (:func:`outlines_overlap`),
-        each wing is fitted again with the other's posed model (its first fit,
-        :func:`hullrec.wingfit.posed_outline`) explaining the pixels inside its projection,
-        and that fit is kept.
+        each wing is fitted again (span and rotations) with the other's posed model (its
+        first fit, :func:`hullrec.wingfit.posed_outline`) explaining the pixels inside its
+        projection, and that fit is kept, its scores offset so that the best keeps the first
+        fit's score: the level the tracking judges a wing by (``config.min_wing_score``) is
+        then on one rule for every frame, while the rotations' differences, which the
+        tracking chooses by, are the second fit's.
         """
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
@@ -472,10 +475,16 @@ class FrameReconstructor:
                                     float(np.linalg.norm(m - ends[key][0])))
                  for key, (m, f) in fits.items() if f}
         if len(posed) == 2 and outlines_overlap(self.projections, posed["a"], posed["b"]):
-            # where the two models overlap in a view, each wing is fitted again with the
-            # other's posed model explaining its pixels (from the first fits)
-            fits = {key: fit(key, other, posed[other])
-                    for key, other in (("a", "b"), ("b", "a"))}
+            # where the two models overlap in a view, each wing is fitted again, the other's
+            # posed model (its first fit) explaining the pixels it covers
+            again = {key: fit(key, other, posed[other])
+                     for key, other in (("a", "b"), ("b", "a"))}
+            # its scores are of the pixels the other's model leaves: offset so that the best
+            # keeps the first fit's, on the rule of every frame (the tracking judges a wing
+            # by that level, and chooses between the rotations by their differences)
+            fits = {key: (moved, [(c, sc - found[0][1] + fits[key][1][0][1])
+                                  for c, sc in found] if found else fits[key][1])
+                    for key, (moved, found) in again.items()}
         out = {}
         for key in ("a", "b"):
             w = getattr(parts, key)

@@ -197,7 +197,8 @@ def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max
             # clearly nearer the other wing (by half a chord) are left out
             pts = pts[mine <= theirs + b * np.linalg.norm(j, 2)]
         if other_outline is not None and len(pts):
-            # the other wing's model, posed: its pixels are explained, not this wing's to cover
+            # the other wing's model, posed: the pixels it covers are explained, so no pose of
+            # this wing gains by covering them; its recall is of the pixels left
             hom = np.c_[other_outline, np.ones(len(other_outline))] @ p.T
             uv = hom[:, :2] / hom[:, 2:]
             foot = np.zeros((r1 - r0, c1 - c0), np.uint8)
@@ -418,10 +419,10 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     other_outline : numpy.ndarray, shape (m, 3), optional
         The other wing's model, posed (a closed outline, mm, lab frame; e.g.
         :func:`posed_outline`): silhouette pixels inside its projection are explained by it
-        and left out of this wing's recall. Where the two wings overlap in a view (at the
-        stroke's reversals) the rule by distance keeps the pixels of the other wing's chord
-        that lie as near this wing's span, and this wing's fit then favours a rotation that
-        covers them: the mirror image of the true one.
+        and left out of this wing's recall. Where the two wings
+        overlap in a view (at the stroke's reversals) the rule by distance keeps the pixels
+        of the other wing's chord that lie as near this wing's span, and this wing's fit
+        then favours a rotation that covers them: the mirror image of the true one.
     n : int
         Candidates returned at most (distinct local maxima, ``min_separation_deg`` apart).
     coarse_deg, fine_deg : float

@@ -444,7 +444,8 @@ def test_a_wing_is_fitted_again_from_the_predicted_span(rng):
 
 def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(monkeypatch):
     """Where the two first fits' posed models overlap in a view, each wing is fitted again
-    with the other's posed model (its first fit) explaining its pixels, and that fit is kept;
+    with the other's posed model (its first fit) explaining its pixels, and that fit is kept,
+    its scores offset to the first fit's best (the level the tracking judges a wing by);
     where they overlap in no view, each wing is fitted once. ``outlines_overlap``: an outline
     overlaps itself, not a copy moved well clear of it in every view."""
     from calibration.synthetic import lab_rig
@@ -509,7 +510,14 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
             np.testing.assert_allclose(calls[3][0], posed[0])
             np.testing.assert_allclose(out.a.chord, calls[2][1][1][0][0])
             np.testing.assert_allclose(out.b.chord, calls[3][1][1][0][0])
-            assert out.a.score == calls[2][1][1][0][1]
+            np.testing.assert_allclose(out.a.tip - centroid - hinges["left"],
+                                       (calls[2][1][0] - centroid - hinges["left"])
+                                       * 2.0 / np.linalg.norm(calls[2][1][0] - centroid
+                                                              - hinges["left"]))
+            # the first fit's level, the second fit's differences
+            assert out.a.score == pytest.approx(first[0][1][1][0][1], abs=1e-12)
+            assert out.a.score - out.a.alt_score == pytest.approx(
+                calls[2][1][1][0][1] - calls[2][1][1][1][1], abs=1e-12)
         else:
             assert len(calls) == 2
             np.testing.assert_allclose(out.a.chord, first[0][1][1][0][0])

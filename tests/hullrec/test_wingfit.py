@@ -94,14 +94,16 @@ def test_candidates_are_distinct_wing_planes(rng):
 
 
 
+
+
 def test_the_other_wings_posed_model_explains_its_pixels(rng):
     """Pixels inside the projection of the other wing's posed model are left out of this
-    wing's fit: with the other wing in the views, two and a half chords beside this one (out of
-    reach of any of its rotations, and no rule by distance), the fit with the other's outline
-    is the fit without the other wing at all, to rounding; without it the other wing's pixels
-    count as missed. ``posed_outline`` is the planform's outline in the frame of hinge, span
-    and chord. (The other wing's outline, ``cover``, is a little wider than the drawn wing, so
-    that its rasterised edge is inside.)"""
+    wing's fit: with the other wing in the views, two and a half chords beside this one (out
+    of reach of any of its rotations, and no rule by distance), the fit with the other's
+    outline is the fit without the other wing at all, to rounding; without it the other
+    wing's pixels count as missed. ``posed_outline`` is the planform's outline in the frame
+    of hinge, span and chord. (The other wing's outline, ``cover``, is a little wider than
+    the drawn wing, so that its rasterised edge is inside.)"""
     from hullrec.reconstruct import outlines_overlap
     from hullrec.wingfit import fit_wing, posed_outline
 
