@@ -40,7 +40,7 @@ from .segment import (
     segment,
 )
 from .track import fit_hinge
-from .wingfit import Planform, fit_wing, posed_outline
+from .wingfit import Planform, fit_wing, outline_mask, posed_outline
 
 __all__ = [
     "VIEWS",
@@ -506,25 +506,27 @@ class FrameReconstructor:
 
 def outlines_overlap(projections: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:
     """Whether two closed outlines (shape (m, 3), mm, lab frame) overlap in any camera's
-    image (``projections``, shape (n_cams, 3, 4)): their projections, filled, share a
-    pixel."""
+    image plane (``projections``, shape (n_cams, 3, 4)): their projections, filled
+    (:func:`hullrec.wingfit.outline_mask`), share a pixel. A camera in which either does not
+    project as a polygon is passed over."""
     for p in projections:
-        uv = [(np.c_[o, np.ones(len(o))] @ p.T) for o in (a, b)]
-        uv = [h[:, :2] / h[:, 2:] for h in uv]
-        if not all(np.isfinite(u).all() for u in uv):
-            continue
-        lo = np.floor(np.minimum(uv[0].min(0), uv[1].min(0))) - 1
-        hi = np.ceil(np.maximum(uv[0].max(0), uv[1].max(0))) + 1
-        size = (hi - lo).astype(int)[::-1]
-        if np.any(size > 4096):
-            continue
-        masks = []
-        for u in uv:
-            m = np.zeros(size, np.uint8)
-            cv2.fillPoly(m, [np.rint((u - lo) * 16).astype(np.int32)], 1, shift=4)
-            masks.append(m)
-        if np.any(masks[0] & masks[1]):
-            return True
+        boxes = []
+        for o in (a, b):
+            hom = np.c_[o, np.ones(len(o))] @ p.T
+            with np.errstate(divide="ignore", invalid="ignore"):
+                uv = hom[:, :2] / hom[:, 2:]
+            if not np.isfinite(uv).all():
+                break
+            boxes.append((np.floor(uv.min(0)), np.ceil(uv.max(0)) + 1))
+        else:
+            (lo_a, hi_a), (lo_b, hi_b) = boxes
+            c0, r0 = np.maximum(lo_a, lo_b)
+            c1, r1 = np.minimum(hi_a, hi_b)
+            if c0 >= c1 or r0 >= r1:
+                continue
+            masks = [outline_mask(p, o, (r0, r1, c0, c1)) for o in (a, b)]
+            if all(m is not None for m in masks) and np.any(masks[0] & masks[1]):
+                return True
     return False
 
 

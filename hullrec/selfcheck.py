@@ -32,7 +32,7 @@ import numpy as np
 
 from .angles import body_rotation, stroke_plane_rotation, wing_vectors
 from .carve import pixels_per_mm
-from .wingfit import Planform, posed_outline
+from .wingfit import Planform, outline_mask, posed_outline
 
 __all__ = ["SUSPECT_MOVIE_SHARE", "SUSPECT_SCORE", "FlyView", "body_template", "check_movie",
            "compared_masks", "frame_agreement", "model_masks", "wing_outlines"]
@@ -211,9 +211,9 @@ def model_masks(projections: np.ndarray, rois, *, position: np.ndarray,
             m = cv2.morphologyEx(m, cv2.MORPH_CLOSE, cv2.getStructuringElement(
                 cv2.MORPH_ELLIPSE, (k, k)))
         for o in outlines:
-            uv = _project(p, o) - [c0, r0]
-            cv2.fillPoly(m, [np.rint(uv * 16).astype(np.int32)], 1, lineType=cv2.LINE_8,
-                         shift=4)
+            wing = outline_mask(p, o, (r0, r1, c0, c1))
+            if wing is not None:
+                m |= wing
         out.append(m)
     return out
 

@@ -35,7 +35,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["Planform", "fit_chord", "fit_chords", "fit_wing", "posed_outline"]
+__all__ = ["Planform", "fit_chord", "fit_chords", "fit_wing", "outline_mask", "posed_outline"]
 
 
 @dataclass(frozen=True)
@@ -125,6 +125,40 @@ def posed_outline(planform: Planform, root: np.ndarray, span: np.ndarray, chord:
         plan[:, 1:] * np.asarray(chord, float)
 
 
+def outline_mask(p: np.ndarray, outline: np.ndarray, roi) -> np.ndarray | None:
+    """The projection of a closed outline, filled, on a window of a camera's image.
+
+    Parameters
+    ----------
+    p : numpy.ndarray, shape (3, 4)
+        The camera's projection matrix.
+    outline : numpy.ndarray, shape (m, 3)
+        Closed outline (mm, lab frame), e.g. :func:`posed_outline`.
+    roi : (r0, r1, c0, c1)
+        The window: pixel rows ``r0`` to ``r1`` and columns ``c0`` to ``c1`` (ends excluded).
+
+    Returns
+    -------
+    numpy.ndarray of uint8, shape (r1 - r0, c1 - c0), or None
+        1 on the pixels whose centres the projection covers (its vertices to 1/16 pixel),
+        0 elsewhere; None when the outline does not project as a polygon (a point not
+        finite, or on the other side of the camera's focal plane from the rest, or beyond
+        2²⁶ pixels).
+    """
+    r0, r1, c0, c1 = (int(v) for v in roi)
+    hom = np.c_[outline, np.ones(len(outline))] @ np.asarray(p, float).T
+    w = hom[:, 2]
+    if not (np.isfinite(hom).all() and (np.all(w > 0) or np.all(w < 0))):
+        return None
+    uv = hom[:, :2] / w[:, None] - [c0, r0]
+    if np.abs(uv).max() >= 2**26:
+        return None
+    mask = np.zeros((max(r1 - r0, 0), max(c1 - c0, 0)), np.uint8)
+    if mask.size:
+        cv2.fillPoly(mask, [np.rint(uv * 16).astype(np.int32)], 1, shift=4)
+    return mask
+
+
 def _profile_table(planform: Planform, n: int = 512) -> np.ndarray:
     """:meth:`Planform.profile` on ``n + 1`` even span fractions (a lookup table)."""
     return planform.profile(np.linspace(0.0, 1.0, n + 1))
@@ -196,13 +230,11 @@ def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max
             # where the wings overlap in this view the pixels belong to both: only pixels
             # clearly nearer the other wing (by half a chord) are left out
             pts = pts[mine <= theirs + b * np.linalg.norm(j, 2)]
-        if other_outline is not None and len(pts):
+        foot = None if other_outline is None else outline_mask(p, other_outline,
+                                                               (r0, r1, c0, c1))
+        if foot is not None and len(pts):
             # the other wing's model, posed: the pixels it covers are explained, so no pose of
-            # this wing gains by covering them; its recall is of the pixels left
-            hom = np.c_[other_outline, np.ones(len(other_outline))] @ p.T
-            uv = hom[:, :2] / hom[:, 2:]
-            foot = np.zeros((r1 - r0, c1 - c0), np.uint8)
-            cv2.fillPoly(foot, [np.rint((uv - [c0, r0]) * 16).astype(np.int32)], 1, shift=4)
+            # this wing gains recall by covering them; its recall is of the pixels left
             ij = pts.astype(int) - [c0, r0]
             pts = pts[foot[ij[:, 1], ij[:, 0]] == 0]
         pts = pts - m
@@ -419,10 +451,8 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
     other_outline : numpy.ndarray, shape (m, 3), optional
         The other wing's model, posed (a closed outline, mm, lab frame; e.g.
         :func:`posed_outline`): silhouette pixels inside its projection are explained by it
-        and left out of this wing's recall. Where the two wings
-        overlap in a view (at the stroke's reversals) the rule by distance keeps the pixels
-        of the other wing's chord that lie as near this wing's span, and this wing's fit
-        then favours a rotation that covers them: the mirror image of the true one.
+        and left out of this wing's recall (see
+        :meth:`hullrec.reconstruct.FrameReconstructor.fit_wings`).
     n : int
         Candidates returned at most (distinct local maxima, ``min_separation_deg`` apart).
     coarse_deg, fine_deg : float

@@ -93,9 +93,6 @@ def test_candidates_are_distinct_wing_planes(rng):
     assert len(_distinct([(a, 0.8), (turned, 0.7)], 2, 20.0)) == 1
 
 
-
-
-
 def test_the_other_wings_posed_model_explains_its_pixels(rng):
     """Pixels inside the projection of the other wing's posed model are left out of this
     wing's fit: with the other wing in the views, two and a half chords beside this one (out
@@ -124,27 +121,49 @@ def test_the_other_wings_posed_model_explains_its_pixels(rng):
     # where any rotation of this wing reaches, in any view
     reach = [posed_outline(Planform(0.7, 0.5), root - 0.05 * s, s, np.cos(a) * e1 + np.sin(a) * e2,
                            length + 0.1) for a in np.linspace(0, np.pi, 12, endpoint=False)]
-    for psi, chi, side in rng.uniform(0, 2 * np.pi, (1, 3)):
-        chord = np.cos(psi) * e1 + np.sin(psi) * e2
-        theirs = np.cos(chi) * e1 + np.sin(chi) * e2
-        for turn in side + np.linspace(0, 2 * np.pi, 24, endpoint=False):
-            away = np.cos(turn) * e1 + np.sin(turn) * e2
-            other_root = root + 2.5 * plan.chord_ratio * length * away + 0.3 * s
-            cover = posed_outline(Planform(0.45, 0.3, 0.3, 0.3), other_root - 0.1 * s, s,
-                                  theirs, 0.6 * length + 0.2)
-            if not any(outlines_overlap(p, cover, r) for r in reach):
-                break  # beside this wing in every view
-        else:
-            raise AssertionError("no place beside the wing in every view")
-        mine = _silhouettes(p, plan, root, length * s, chord, (400, 400))
-        other = _silhouettes(p, plan, other_root, 0.6 * length * s, theirs, (400, 400))
-        full = [a | b for a, b in zip(mine[0], other[0], strict=True)]
-        fit = dict(planform=plan, max_shift_mm=0.0)
-        _, alone = fit_wing(p, *mine, root, root + length * s, **fit)
-        _, explained = fit_wing(p, full, mine[1], root, root + length * s,
-                                other_outline=cover, **fit)
-        _, missed = fit_wing(p, full, mine[1], root, root + length * s, **fit)
-        assert np.degrees(np.arccos(np.clip(alone[0][0] @ chord, -1, 1))) < 3.0
-        np.testing.assert_allclose(explained[0][0], alone[0][0], atol=1e-9)
-        assert explained[0][1] == pytest.approx(alone[0][1], abs=1e-9)
-        assert missed[0][1] < alone[0][1] - 1e-3
+    psi, chi, start = rng.uniform(0, 2 * np.pi, 3)  # the wings' turns, where to look
+    chord = np.cos(psi) * e1 + np.sin(psi) * e2
+    theirs = np.cos(chi) * e1 + np.sin(chi) * e2
+    for turn in start + np.linspace(0, 2 * np.pi, 24, endpoint=False):
+        away = np.cos(turn) * e1 + np.sin(turn) * e2
+        other_root = root + 2.5 * plan.chord_ratio * length * away + 0.3 * s
+        cover = posed_outline(Planform(0.45, 0.3, 0.3, 0.3), other_root - 0.1 * s, s,
+                              theirs, 0.6 * length + 0.2)
+        if not any(outlines_overlap(p, cover, r) for r in reach):
+            break  # beside this wing in every view
+    else:
+        raise AssertionError("no place beside the wing in every view")
+    mine = _silhouettes(p, plan, root, length * s, chord, (400, 400))
+    other = _silhouettes(p, plan, other_root, 0.6 * length * s, theirs, (400, 400))
+    full = [a | b for a, b in zip(mine[0], other[0], strict=True)]
+    fit = dict(planform=plan, max_shift_mm=0.0)
+    _, alone = fit_wing(p, *mine, root, root + length * s, **fit)
+    _, explained = fit_wing(p, full, mine[1], root, root + length * s,
+                            other_outline=cover, **fit)
+    _, missed = fit_wing(p, full, mine[1], root, root + length * s, **fit)
+    assert np.degrees(np.arccos(np.clip(alone[0][0] @ chord, -1, 1))) < 3.0
+    np.testing.assert_allclose(explained[0][0], alone[0][0], atol=1e-9)
+    assert explained[0][1] == pytest.approx(alone[0][1], abs=1e-9)
+    assert missed[0][1] < alone[0][1] - 1e-3
+
+
+def test_an_outline_is_filled_on_a_window_where_it_projects():
+    """``outline_mask``: a square seen by a pinhole camera fills the pixels whose centres it
+    covers, on any window (cut where the window ends); an outline with a point not finite,
+    or on both sides of the camera's focal plane, does not project (None)."""
+    from hullrec.reconstruct import outlines_overlap
+    from hullrec.wingfit import outline_mask
+
+    p = np.array([[100.0, 0, 50, 0], [0, 100.0, 40, 0], [0, 0, 1.0, 0]])  # z forward
+    square = np.array([[0.0, 0, 10], [0.5, 0, 10], [0.5, 0.3, 10], [0.0, 0.3, 10]])
+    mask = outline_mask(p, square, (0, 100, 0, 100))
+    # the square spans columns 50 to 55 and rows 40 to 43 (pixel centres on its edges count)
+    assert mask.sum() == 6 * 4 and mask[40:44, 50:56].all()
+    part = outline_mask(p, square, (42, 60, 53, 70))
+    assert part.shape == (18, 17)
+    np.testing.assert_array_equal(part, mask[42:60, 53:70])
+    assert outline_mask(p, np.vstack([square, [np.nan, 0, 10]]), (0, 100, 0, 100)) is None
+    assert outline_mask(p, np.vstack([square, [0.0, 0, -10]]), (0, 100, 0, 100)) is None
+    assert outlines_overlap(p[None], square, square + np.array([0.4, 0.2, 0]))
+    assert not outlines_overlap(p[None], square, square + np.array([0.6, 0, 0]))
+    assert not outlines_overlap(p[None], square, np.full((4, 3), np.nan))
