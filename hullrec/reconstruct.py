@@ -482,8 +482,8 @@ class FrameReconstructor:
             # its scores are of the pixels the other's model leaves: offset so that the best
             # keeps the first fit's, on the rule of every frame (the tracking judges a wing
             # by that level, and chooses between the rotations by their differences)
-            fits = {key: (moved, [(c, sc - found[0][1] + fits[key][1][0][1])
-                                  for c, sc in found] if found else fits[key][1])
+            fits = {key: ((moved, [(c, sc - found[0][1] + fits[key][1][0][1])
+                                   for c, sc in found]) if found else fits[key])
                     for key, (moved, found) in again.items()}
         out = {}
         for key in ("a", "b"):
@@ -880,9 +880,10 @@ def _wing_score(recon: FrameReconstructor, items: list, h: np.ndarray,
     :meth:`FrameReconstructor.fit_wings` (:func:`hullrec.wingfit.fit_wing`). With
     ``other_hinge`` (the other side's hinge, body coordinates) the pixels nearer the other
     wing of the frame (from that hinge to its hull's tip) are not this wing's, as in the
-    per-frame fit: counted as this wing's they would favour a planform that reaches over
-    them, wherever the two wings come close (on the family's draw 04, a chord ratio of 0.32
-    against the drawn 0.22)."""
+    per-frame fit's first pass: counted as this wing's they would favour a planform that
+    reaches over them, wherever the two wings come close (on the family's draw 04, a chord
+    ratio of 0.32 against the drawn 0.22). (The per-frame fit's second pass, beside the other
+    wing's posed model where the two overlap, is not made here.)"""
     cfg = recon.config
     ext = recon.wing_tip_extension if extension is None else extension
     total = 0.0

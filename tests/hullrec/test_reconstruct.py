@@ -515,9 +515,10 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
                                        * 2.0 / np.linalg.norm(calls[2][1][0] - centroid
                                                               - hinges["left"]))
             # the first fit's level, the second fit's differences
-            assert out.a.score == pytest.approx(first[0][1][1][0][1], abs=1e-12)
-            assert out.a.score - out.a.alt_score == pytest.approx(
-                calls[2][1][1][0][1] - calls[2][1][1][1][1], abs=1e-12)
+            for got, before, again in ((out.a, first[0], calls[2]), (out.b, first[1], calls[3])):
+                assert got.score == pytest.approx(before[1][1][0][1], abs=1e-12)
+                assert got.score - got.alt_score == pytest.approx(
+                    again[1][1][0][1] - again[1][1][1][1], abs=1e-12)
         else:
             assert len(calls) == 2
             np.testing.assert_allclose(out.a.chord, first[0][1][1][0][0])
