@@ -67,6 +67,11 @@ __all__ = [
 ]
 
 
+#: A wing's second fit beside the other wing's model (:meth:`FrameReconstructor.fit_wings`)
+#: is kept where its chord lies at least this far (degrees, as axes) from the first fit's:
+#: another wing plane, as :func:`hullrec.wingfit.fit_wing` separates its candidates.
+OTHER_PLANE_DEG = 20.0
+
 #: A camera's view of the body in one frame set (:func:`locate_fly`).
 VIEWS = ("full", "cut", "out", "lost")
 
@@ -438,10 +443,13 @@ class FrameReconstructor:
         where the first fits' posed models overlap in any camera (:func:`outlines_overlap`),
         each wing is fitted again (span and rotations) with the other's posed model (its
         first fit, :func:`hullrec.wingfit.posed_outline`) explaining the pixels inside its
-        projection, and that fit is kept, its scores offset so that the best keeps the first
-        fit's score: the level the tracking judges a wing by (``config.min_wing_score``) is
-        then on one rule for every frame, while the rotations' differences, which the
-        tracking chooses by, are the second fit's.
+        projection. That fit is kept where it puts the wing in another plane than the first
+        (its chord at least :data:`OTHER_PLANE_DEG` from the first fit's, as axes: the
+        mirror-image rotations it is there to tell apart; where they agree, the first fit,
+        of every pixel, measures the wing better), its scores offset so that the best keeps
+        the first fit's score: the level the tracking judges a wing by
+        (``config.min_wing_score``) is then on one rule for every frame, while the
+        rotations' differences, which the tracking chooses by, are the second fit's.
         """
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
@@ -479,11 +487,16 @@ class FrameReconstructor:
             # posed model (its first fit) explaining the pixels it covers
             again = {key: fit(key, other, posed[other])
                      for key, other in (("a", "b"), ("b", "a"))}
-            # its scores are of the pixels the other's model leaves: offset so that the best
-            # keeps the first fit's, on the rule of every frame (the tracking judges a wing
-            # by that level, and chooses between the rotations by their differences)
+            # it is kept where it puts the wing in another plane than the first fit (the
+            # mirror-image rotations it is there to tell apart): where the two agree, the
+            # first fit, of every pixel, measures the wing better. Its scores are of the
+            # pixels the other's model leaves: offset so that the best keeps the first fit's,
+            # on the rule of every frame (the tracking judges a wing by that level, and
+            # chooses between the rotations by their differences)
             fits = {key: ((moved, [(c, sc - found[0][1] + fits[key][1][0][1])
-                                   for c, sc in found]) if found else fits[key])
+                                   for c, sc in found])
+                          if found and abs(found[0][0] @ fits[key][1][0][0])
+                          < np.cos(np.radians(OTHER_PLANE_DEG)) else fits[key])
                     for key, (moved, found) in again.items()}
         out = {}
         for key in ("a", "b"):

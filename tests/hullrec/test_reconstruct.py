@@ -444,8 +444,9 @@ def test_a_wing_is_fitted_again_from_the_predicted_span(rng):
 
 def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(monkeypatch):
     """Where the two first fits' posed models overlap in a view, each wing is fitted again
-    with the other's posed model (its first fit) explaining its pixels, and that fit is kept,
-    its scores offset to the first fit's best (the level the tracking judges a wing by);
+    with the other's posed model (its first fit) explaining its pixels; that fit is kept where
+    it puts the wing in another plane, its scores offset to the first fit's best (the level
+    the tracking judges a wing by), and the first fit kept whole where it does not;
     where they overlap in no view, each wing is fitted once. ``outlines_overlap``: an outline
     overlaps itself, not a copy moved well clear of it in every view."""
     from calibration.synthetic import lab_rig
@@ -453,7 +454,7 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
     from hullrec.carve import projection_matrices
     from hullrec.config import ReconstructionConfig
     from hullrec.parts import NAN3, FrameParts, WingPart
-    from hullrec.reconstruct import FrameReconstructor, outlines_overlap
+    from hullrec.reconstruct import OTHER_PLANE_DEG, FrameReconstructor, outlines_overlap
     from hullrec.wingfit import Planform, posed_outline
 
     from .test_wingfit import _silhouettes
@@ -508,17 +509,24 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
             assert len(calls) == 4
             np.testing.assert_allclose(calls[2][0], posed[1])
             np.testing.assert_allclose(calls[3][0], posed[0])
-            np.testing.assert_allclose(out.a.chord, calls[2][1][1][0][0])
-            np.testing.assert_allclose(out.b.chord, calls[3][1][1][0][0])
-            np.testing.assert_allclose(out.a.tip - centroid - hinges["left"],
-                                       (calls[2][1][0] - centroid - hinges["left"])
-                                       * 2.0 / np.linalg.norm(calls[2][1][0] - centroid
-                                                              - hinges["left"]))
-            # the first fit's level, the second fit's differences
-            for got, before, again in ((out.a, first[0], calls[2]), (out.b, first[1], calls[3])):
-                assert got.score == pytest.approx(before[1][1][0][1], abs=1e-12)
-                assert got.score - got.alt_score == pytest.approx(
-                    again[1][1][0][1] - again[1][1][1][1], abs=1e-12)
+            kept = 0
+            for got, before, again, side in ((out.a, first[0], calls[2], "left"),
+                                             (out.b, first[1], calls[3], "right")):
+                (m1, f1), (m2, f2) = before[1], again[1]
+                assert np.isfinite(m1).all()
+                if abs(f2[0][0] @ f1[0][0]) >= np.cos(np.radians(OTHER_PLANE_DEG)):
+                    # the same wing plane: the first fit, whole
+                    np.testing.assert_allclose(got.chord, f1[0][0])
+                    assert got.score == f1[0][1] and got.alt_score == f1[1][1]
+                    continue
+                kept += 1
+                h = centroid + hinges[side]
+                np.testing.assert_allclose(got.chord, f2[0][0])
+                np.testing.assert_allclose(got.tip - h, (m2 - h) * 2.0 / np.linalg.norm(m2 - h))
+                # the first fit's level, the second fit's differences
+                assert got.score == pytest.approx(f1[0][1], abs=1e-12)
+                assert got.score - got.alt_score == pytest.approx(f2[0][1] - f2[1][1],
+                                                                  abs=1e-12)
         else:
             assert len(calls) == 2
             np.testing.assert_allclose(out.a.chord, first[0][1][1][0][0])
