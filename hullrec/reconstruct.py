@@ -57,6 +57,7 @@ __all__ = [
     "locate_fly",
     "orient_axis",
     "orient_frames",
+    "outlines_agreement",
     "outlines_overlap",
     "predict_span",
     "sampled_wings",
@@ -66,11 +67,6 @@ __all__ = [
     "wing_spans",
 ]
 
-
-#: A wing's second fit beside the other wing's model (:meth:`FrameReconstructor.fit_wings`)
-#: is kept where its chord lies at least this far (degrees, as axes) from the first fit's:
-#: another wing plane, as :func:`hullrec.wingfit.fit_wing` separates its candidates.
-OTHER_PLANE_DEG = 20.0
 
 #: A camera's view of the body in one frame set (:func:`locate_fly`).
 VIEWS = ("full", "cut", "out", "lost")
@@ -443,11 +439,12 @@ class FrameReconstructor:
         where the first fits' posed models overlap in any camera (:func:`outlines_overlap`),
         each wing is fitted again (span and rotations) with the other's posed model (its
         first fit, :func:`hullrec.wingfit.posed_outline`) explaining the pixels inside its
-        projection. That fit is kept where it puts the wing in another plane than the first
-        (its chord at least :data:`OTHER_PLANE_DEG` from the first fit's, as axes: the
-        mirror-image rotations it is there to tell apart; where they agree, the first fit,
-        of every pixel, measures the wing better), its scores offset so that the best keeps
-        the first fit's score: the level the tracking judges a wing by
+        projection. Each wing then keeps its first or its second fit: of the four pairs, the
+        one whose two models together agree best with the silhouettes
+        (:func:`outlines_agreement`; the first fits on a tie). Neither fit alone can tell
+        which is right, since each is scored on its own pixels; the pair is judged on all of
+        them, without a threshold. A second fit kept has its scores offset so that its best
+        keeps the first fit's score: the level the tracking judges a wing by
         (``config.min_wing_score``) is then on one rule for every frame, while the
         rotations' differences, which the tracking chooses by, are the second fit's.
         """
@@ -478,26 +475,13 @@ class FrameReconstructor:
             return moved, found
 
         fits = {key: fit(key, other) for key, other in (("a", "b"), ("b", "a")) if key in ends}
-        posed = {key: posed_outline(self.wing_planform, ends[key][0], (m - ends[key][0])
-                                    / np.linalg.norm(m - ends[key][0]), f[0][0],
-                                    float(np.linalg.norm(m - ends[key][0])))
-                 for key, (m, f) in fits.items() if f}
+        posed = self._posed(ends, fits)
         if len(posed) == 2 and outlines_overlap(self.projections, posed["a"], posed["b"]):
             # where the two models overlap in a view, each wing is fitted again, the other's
             # posed model (its first fit) explaining the pixels it covers
             again = {key: fit(key, other, posed[other])
                      for key, other in (("a", "b"), ("b", "a"))}
-            # it is kept where it puts the wing in another plane than the first fit (the
-            # mirror-image rotations it is there to tell apart): where the two agree, the
-            # first fit, of every pixel, measures the wing better. Its scores are of the
-            # pixels the other's model leaves: offset so that the best keeps the first fit's,
-            # on the rule of every frame (the tracking judges a wing by that level, and
-            # chooses between the rotations by their differences)
-            fits = {key: ((moved, [(c, sc - found[0][1] + fits[key][1][0][1])
-                                   for c, sc in found])
-                          if found and abs(found[0][0] @ fits[key][1][0][0])
-                          < np.cos(np.radians(OTHER_PLANE_DEG)) else fits[key])
-                    for key, (moved, found) in again.items()}
+            fits = self._choose_fits(full, dark, ends, fits, posed, again)
         out = {}
         for key in ("a", "b"):
             w = getattr(parts, key)
@@ -515,6 +499,88 @@ class FrameReconstructor:
                 w = replace(w, alt_chord=found[1][0], alt_score=found[1][1])
             out[key] = w
         return replace(parts, a=out["a"], b=out["b"])
+
+    def _posed(self, ends: dict, fits: dict) -> dict:
+        """Each fitted wing's posed model (:func:`hullrec.wingfit.posed_outline`), of its
+        best fit, by key (a wing found by no fit is left out)."""
+        out = {}
+        for key, (moved, found) in fits.items():
+            if found:
+                hinge = ends[key][0]
+                length = float(np.linalg.norm(moved - hinge))
+                out[key] = posed_outline(self.wing_planform, hinge, (moved - hinge) / length,
+                                         found[0][0], length)
+        return out
+
+    def _choose_fits(self, full, dark, ends: dict, first: dict, posed: dict,
+                     again: dict) -> dict:
+        """Of the wings' first fits and their second fits (each beside the other's first),
+        the pair whose two models together agree best with the silhouettes
+        (:func:`outlines_agreement`; a tie keeps the first fit). A second fit kept has its
+        scores offset so that its best keeps the first fit's score."""
+        second = self._posed(ends, again)
+        options = [{"a": ka, "b": kb} for ka in ("first", "again") for kb in ("first", "again")
+                   if (ka == "first" or "a" in second) and (kb == "first" or "b" in second)]
+        models = {"first": posed, "again": second}
+        agree = outlines_agreement(self.projections, full, dark,
+                                   [[models[o["a"]]["a"], models[o["b"]]["b"]]
+                                    for o in options])
+        best = options[int(np.argmax(agree))]  # the first maximum: the first fits on a tie
+        out = dict(first)
+        for key, which in best.items():
+            if which == "again":
+                moved, found = again[key]
+                level = first[key][1][0][1] - found[0][1]
+                out[key] = (moved, [(c, sc + level) for c, sc in found])
+        return out
+
+
+def outlines_agreement(projections: np.ndarray, full: Sequence[np.ndarray],
+                       dark: Sequence[np.ndarray], candidates) -> np.ndarray:
+    """How well each of several sets of wing models, together, agrees with the silhouettes.
+
+    Parameters
+    ----------
+    projections : numpy.ndarray, shape (n_cams, 3, 4)
+    full, dark : sequence of numpy.ndarray, shape (h, w)
+        Each camera's silhouette of the fly and of its body (non-zero inside).
+    candidates : sequence of sequences of numpy.ndarray, shape (m, 3)
+        Each candidate: closed outlines (mm, lab frame; :func:`hullrec.wingfit.posed_outline`).
+
+    Returns
+    -------
+    numpy.ndarray, shape (len(candidates),)
+        F1 of the candidate's outlines, filled and joined, against the wing pixels (fly, not
+        body), pooled over the cameras on one window per camera (the box of every
+        candidate's outlines): a model pixel on the body counts neither way, one off the fly
+        against it, a wing pixel outside every outline against it. A camera in which some
+        outline does not project as a polygon is passed over; 0 where nothing is compared.
+    """
+    tp = np.zeros(len(candidates))
+    miss = np.zeros(len(candidates))
+    for p, f, d in zip(projections, full, dark, strict=True):
+        hom = np.concatenate([np.c_[o, np.ones(len(o))] for c in candidates for o in c]) @ p.T
+        with np.errstate(divide="ignore", invalid="ignore"):
+            uv = hom[:, :2] / hom[:, 2:]
+        if not len(uv) or not np.isfinite(uv).all():
+            continue
+        h, w = f.shape
+        c0, r0 = np.clip(np.floor(uv.min(0)).astype(int), 0, [w, h])
+        c1, r1 = np.clip(np.ceil(uv.max(0)).astype(int) + 1, 0, [w, h])
+        if c0 >= c1 or r0 >= r1:
+            continue
+        fly, body = f[r0:r1, c0:c1] > 0, d[r0:r1, c0:c1] > 0
+        wing = fly & ~body
+        masks = [[outline_mask(p, o, (r0, r1, c0, c1)) for o in c] for c in candidates]
+        if any(m is None for c in masks for m in c):
+            continue
+        for i, c in enumerate(masks):
+            model = np.logical_or.reduce(c) if c else np.zeros_like(wing)
+            hit = np.count_nonzero(model & wing)
+            tp[i] += hit
+            miss[i] += np.count_nonzero(model & ~fly) + np.count_nonzero(wing) - hit
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(tp > 0, 2 * tp / (2 * tp + miss), 0.0)
 
 
 def outlines_overlap(projections: np.ndarray, a: np.ndarray, b: np.ndarray) -> bool:

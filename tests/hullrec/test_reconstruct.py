@@ -442,19 +442,53 @@ def test_a_wing_is_fitted_again_from_the_predicted_span(rng):
                                (hinted.a.tip - root) / np.linalg.norm(hinted.a.tip - root))
 
 
+def test_outlines_agreement_pools_the_wing_pixels_of_every_camera():
+    """F1 of the joined outlines against the wing pixels: a model pixel on the body counts
+    neither way, a wing pixel outside every outline against it; exact pixel counts."""
+    from calibration.synthetic import lab_rig
+    from hullrec.carve import projection_matrices
+    from hullrec.reconstruct import outlines_agreement
+    from hullrec.wingfit import Planform, outline_mask, posed_outline
+
+    rig = lab_rig(seed=3, size=(300, 360), mm_per_px=0.02)
+    p = projection_matrices(rig.dlt)
+    planform = Planform(0.3, 0.2, 0.6, 0.7)
+    a = posed_outline(planform, np.array([-0.2, 0.2, 0.0]), np.array([0.0, 1.0, 0.0]),
+                      np.array([1.0, 0.0, 0.0]), 1.5)
+    b = a + np.array([0.0, -1.9, 0.4])
+    whole = (0, 300, 0, 360)
+    ma = [outline_mask(q, a, whole) for q in p]
+    mb = [outline_mask(q, b, whole) for q in p]
+    full = [x | y for x, y in zip(ma, mb, strict=True)]
+    none = [np.zeros_like(x) for x in full]
+    got = outlines_agreement(p, full, none, [[a, b], [a], [b, a], [], [a + 5.0]])
+    n_a = sum(int(np.count_nonzero(x & ~y)) for x, y in zip(ma, mb, strict=True))
+    n_ab = sum(int(np.count_nonzero(x)) for x in full)
+    hit = sum(int(np.count_nonzero(x)) for x in ma)
+    # [a] alone: its pixels hit, b's own are missed (a's pixels all lie on the fly)
+    np.testing.assert_allclose(got, [1.0, 2 * hit / (2 * hit + n_ab - hit), 1.0, 0.0, 0.0])
+    assert n_a > 0
+    # b's pixels on the body: no longer wing pixels to miss
+    assert outlines_agreement(p, full, mb, [[a]])[0] == pytest.approx(1.0)
+    # a model pixel off the fly counts against it
+    moved = a + np.array([0.05, 0.0, 0.0])
+    assert outlines_agreement(p, ma, none, [[moved]])[0] < 1.0
+
+
 def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(monkeypatch):
     """Where the two first fits' posed models overlap in a view, each wing is fitted again
-    with the other's posed model (its first fit) explaining its pixels; that fit is kept where
-    it puts the wing in another plane, its scores offset to the first fit's best (the level
-    the tracking judges a wing by), and the first fit kept whole where it does not;
-    where they overlap in no view, each wing is fitted once. ``outlines_overlap``: an outline
+    with the other's posed model (its first fit) explaining its pixels; of the first and
+    second fits, the pair whose models together agree best with the silhouettes is kept
+    (here the second fits, nearer the truth), a second fit's scores offset to the first
+    fit's best (the level the tracking judges a wing by); where they overlap in no view, each
+    wing is fitted once. ``outlines_overlap``: an outline
     overlaps itself, not a copy moved well clear of it in every view."""
     from calibration.synthetic import lab_rig
     from hullrec import reconstruct
     from hullrec.carve import projection_matrices
     from hullrec.config import ReconstructionConfig
     from hullrec.parts import NAN3, FrameParts, WingPart
-    from hullrec.reconstruct import OTHER_PLANE_DEG, FrameReconstructor, outlines_overlap
+    from hullrec.reconstruct import FrameReconstructor, outlines_agreement, outlines_overlap
     from hullrec.wingfit import Planform, posed_outline
 
     from .test_wingfit import _silhouettes
@@ -509,17 +543,30 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
             assert len(calls) == 4
             np.testing.assert_allclose(calls[2][0], posed[1])
             np.testing.assert_allclose(calls[3][0], posed[0])
-            kept = 0
-            for got, before, again, side in ((out.a, first[0], calls[2], "left"),
-                                             (out.b, first[1], calls[3], "right")):
+            second = {side: posed_outline(planform, centroid + hinges[side],
+                                          (m - centroid - hinges[side])
+                                          / np.linalg.norm(m - centroid - hinges[side]),
+                                          f[0][0], float(np.linalg.norm(m - centroid
+                                                                        - hinges[side])))
+                      for side, (_, (m, f)) in zip(("left", "right"), calls[2:], strict=True)}
+            first_posed = dict(zip(("left", "right"), posed, strict=True))
+            pairs = [(x, y) for x in (0, 1) for y in (0, 1)]
+            agree = outlines_agreement(
+                p, full, masks[0][1],
+                [[(first_posed, second)[x]["left"], (first_posed, second)[y]["right"]]
+                 for x, y in pairs])
+            choice = pairs[int(np.argmax(agree))]
+            assert choice == (1, 1)  # the second fits of this scene: nearer the truth
+            for got, before, again, side, which in ((out.a, first[0], calls[2], "left",
+                                                     choice[0]),
+                                                    (out.b, first[1], calls[3], "right",
+                                                     choice[1])):
                 (m1, f1), (m2, f2) = before[1], again[1]
                 assert np.isfinite(m1).all()
-                if abs(f2[0][0] @ f1[0][0]) >= np.cos(np.radians(OTHER_PLANE_DEG)):
-                    # the same wing plane: the first fit, whole
+                if not which:
                     np.testing.assert_allclose(got.chord, f1[0][0])
                     assert got.score == f1[0][1] and got.alt_score == f1[1][1]
                     continue
-                kept += 1
                 h = centroid + hinges[side]
                 np.testing.assert_allclose(got.chord, f2[0][0])
                 np.testing.assert_allclose(got.tip - h, (m2 - h) * 2.0 / np.linalg.norm(m2 - h))
@@ -527,6 +574,16 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
                 assert got.score == pytest.approx(f1[0][1], abs=1e-12)
                 assert got.score - got.alt_score == pytest.approx(f2[0][1] - f2[1][1],
                                                                   abs=1e-12)
+            # the chosen chords are, together, nearer the truth than the first fits'
+            errors = []
+            for chords in ((out.a.chord, out.b.chord), (first[0][1][1][0][0],
+                                                         first[1][1][1][0][0])):
+                err = 0.0
+                for c, span in zip(chords, spans, strict=True):
+                    e1 = np.cross(np.asarray(span) / np.linalg.norm(span), [0.0, 0.0, 1.0])
+                    err += np.degrees(np.arccos(min(1.0, abs(c @ e1) / np.linalg.norm(e1))))
+                errors.append(err)
+            assert errors[0] < errors[1] - 5.0
         else:
             assert len(calls) == 2
             np.testing.assert_allclose(out.a.chord, first[0][1][1][0][0])
