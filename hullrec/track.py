@@ -58,6 +58,7 @@ __all__ = [
     "fit_hinge",
     "hampel",
     "leading_edge_prior",
+    "lowpass_gap",
     "track",
     "trend_outliers",
     "unwrap_robust",
@@ -354,8 +355,12 @@ def trend_outliers(x: np.ndarray, half_window: int, sigmas: float,
     return bad
 
 
-def _fill(x: np.ndarray, max_gap: int, context: int = 8) -> tuple[np.ndarray, np.ndarray]:
+def _fill(x: np.ndarray, max_gap: int, context: int = 8,
+          wide: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate interior NaN gaps up to ``max_gap`` frames; returns (x, filled).
+
+    With ``wide = (long_gap, ok)`` a gap whose every frame is ``ok`` (shape (n,), bool) is
+    bridged up to ``long_gap`` frames.
 
     Each gap is bridged by a cubic spline through up to ``context`` measured frames on either
     side, so that a gap at a stroke reversal is filled with a turning point rather than
@@ -373,7 +378,8 @@ def _fill(x: np.ndarray, max_gap: int, context: int = 8) -> tuple[np.ndarray, np
     starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
     good = np.flatnonzero(~bad)
     for a, b in zip(starts, stops, strict=True):
-        if a == 0 or b == len(x) or b - a > max_gap:
+        longest = wide[0] if wide is not None and wide[1][a:b].all() else max_gap
+        if a == 0 or b == len(x) or b - a > max(max_gap, longest):
             continue
         left = good[good < a][-context:]
         right = good[good >= b][:context]
@@ -419,8 +425,22 @@ def _unit(v):
         return v / np.linalg.norm(v, axis=-1, keepdims=True)
 
 
+def lowpass_gap(max_gap: int, fps: float, cutoff_hz: float) -> int:
+    """The longest gap (frames) a series low-passed at ``cutoff_hz`` can be bridged over.
+
+    A series that keeps nothing faster than its cutoff is set by samples half the cutoff's
+    period apart, so a gap up to that long, ``fps / (2 cutoff)`` frames, is bridged; never
+    less than ``max_gap`` (``ReconstructionConfig.max_gap_frames``), and ``max_gap`` without
+    a cutoff. :func:`track` bridges the roll so far over frames whose axis and position were
+    measured but whose dorsal side turned away.
+    """
+    if not (cutoff_hz > 0 and np.isfinite(cutoff_hz) and fps > 0):
+        return int(max_gap)
+    return max(int(max_gap), int(fps / (2.0 * cutoff_hz)))
+
+
 def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
-           smooth=True):
+           smooth=True, wide=None):
     """Hampel (and with ``trend`` :func:`trend_outliers`), fill, smooth (unless not
     ``smooth``) one series; returns (x, filled mask). A ``periodic`` series (an angle,
     radians) is
@@ -434,7 +454,7 @@ def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
         x[trend_outliers(x, half, cfg.hampel_sigmas)] = np.nan
     if periodic:
         x = unwrap_robust(x)
-    x, filled = _fill(x, cfg.max_gap_frames)
+    x, filled = _fill(x, cfg.max_gap_frames, wide=wide)
     if smooth:
         x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
     return x, filled
@@ -552,7 +572,11 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
         [np.where(ok3z, zb, np.nan)[:, k] for k in range(3)]
     for k, x in enumerate(series):
         cut = cfg.roll_cutoff_hz if k >= 6 else cfg.body_cutoff_hz
-        x, f = _clean(x, cfg, fps, "butter", cutoff=cut)
+        # the dorsal side of frames whose axis and position were measured (it turned away,
+        # or is an outlier) is bridged as far as the roll's low-pass allows: those frames
+        # are read in the interpolated frame
+        wide = (lowpass_gap(cfg.max_gap_frames, fps, cut), body_ok & ~odd) if k >= 6 else None
+        x, f = _clean(x, cfg, fps, "butter", cutoff=cut, wide=wide)
         body_filled |= f
         out_body.append(x)
     pos = np.column_stack(out_body[:3])

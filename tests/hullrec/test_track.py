@@ -15,6 +15,7 @@ from hullrec.track import (
     direction_outliers,
     fit_hinge,
     hampel,
+    lowpass_gap,
     track,
     trend_outliers,
     unwrap_robust,
@@ -279,25 +280,61 @@ def test_direction_outliers_find_a_run_turned_away(rng):
 def test_track_interpolates_a_dorsal_side_turned_away(rng):
     """A run of frames whose own dorsal side and sagittal normal are read 50° off in roll:
     flagged ``turned``, their roll interpolated from the frames around them and their wings
-    read in that interpolated frame."""
+    read in that interpolated frame; a run longer than ``max_gap_frames`` too, as long as the
+    roll's low-pass allows (:func:`lowpass_gap`: 20 frames at 8 kHz and 200 Hz), and a run
+    longer than that is left missing, body and wings."""
     parts, (_, _, roll, phi, eta), hinge = _parts(160, rng)
     bad, long = range(60, 66), range(100, 112)  # the second longer than max_gap_frames (8)
     for i in [*bad, *long]:
         p = parts[i]
         turn = Rotation.from_rotvec(np.radians(50.0) * p.axis).as_matrix()
         parts[i] = replace(p, dorsal=turn @ p.dorsal, sag_normal=turn @ p.sag_normal)
+    assert lowpass_gap(8, 8000.0, 200.0) == 20
     k = track(parts, 8000.0, ReconstructionConfig(max_gap_frames=8), hinges=hinge)
     assert k.turned[list(bad)].all() and k.turned[list(long)].all()
     assert k.turned.sum() <= len(bad) + len(long) + 2
-    assert np.max(np.abs(k.roll - roll)[10:90]) < np.radians(1.0)
-    # a run too long to bridge is left missing, body and wings: no frame to read it in
+    assert np.max(np.abs(k.roll - roll)[10:150]) < np.radians(1.0)
+    assert (k.quality["body"][[*bad, *long]] == "filled").all()
+    for side in ("left", "right"):
+        for run in (bad, long):
+            p, th, e = (a[list(run)] for a in k.wings[side])
+            assert np.max(np.abs(p - phi[list(run)])) < np.radians(1.0)
+            assert np.max(np.abs(th)) < np.radians(1.0)
+            assert np.max(np.abs(e - eta[list(run)])) < np.radians(1.0)
+    # a roll low-passed at 500 Hz bridges only max_gap_frames (8 > 8000 / 1000): the long
+    # run is left missing, body and wings, with no frame to read it in
+    assert lowpass_gap(8, 8000.0, 500.0) == 8
+    k = track(parts, 8000.0, ReconstructionConfig(max_gap_frames=8, roll_cutoff_hz=500.0),
+              hinges=hinge)
+    assert k.turned[list(long)].all()
     assert np.isnan(k.roll[list(long)]).all() and (k.quality["body"][list(long)] == "missing").all()
     assert np.isnan(k.wings["left"][0][list(long)]).all()
-    for side in ("left", "right"):
-        p, th, e = (a[list(bad)] for a in k.wings[side])
-        assert np.max(np.abs(p - phi[list(bad)])) < np.radians(1.0)
-        assert np.max(np.abs(th)) < np.radians(1.0)
-        assert np.max(np.abs(e - eta[list(bad)])) < np.radians(1.0)
+    assert np.max(np.abs(k.roll - roll)[10:90]) < np.radians(1.0)
+
+
+def test_fill_bridges_a_longer_gap_only_where_every_frame_is_ok():
+    x = np.sin(np.linspace(0.0, 3.0, 80))
+    y = x.copy()
+    y[20:32] = np.nan  # 12 frames
+    y[50:62] = np.nan
+    ok = np.ones(80, bool)
+    ok[55] = False  # one frame of the second gap not ok: only max_gap applies there
+    out, filled = _fill(y, 8, wide=(20, ok))
+    assert filled[20:32].all() and not filled[50:62].any() and filled.sum() == 12
+    np.testing.assert_allclose(out[20:32], x[20:32], atol=1e-3)
+    assert np.isnan(out[50:62]).all()
+    out, filled = _fill(y, 8, wide=(10, ok))  # longer than long_gap: left
+    assert not filled.any()
+    out, filled = _fill(y, 8)
+    assert not filled.any()
+
+
+def test_lowpass_gap_is_half_the_cutoffs_period_never_less_than_max_gap():
+    assert lowpass_gap(8, 8000.0, 400.0) == 10
+    assert lowpass_gap(8, 6000.0, 400.0) == 8
+    assert lowpass_gap(3, 6000.0, 400.0) == 7
+    assert lowpass_gap(8, 8000.0, 0.0) == 8  # no low-pass: max_gap_frames
+    assert lowpass_gap(0, 8000.0, float("nan")) == 0
 
 
 def test_frames_read_the_other_way_round_are_flagged_flipped(rng):
