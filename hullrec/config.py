@@ -80,7 +80,9 @@ class ReconstructionConfig:
     hampel_window, hampel_sigmas : int, float
         Outlier rejection (frames each side, threshold in robust SDs).
     max_gap_frames : int
-        Gaps up to this long are interpolated (and flagged); longer ones stay NaN.
+        Gaps up to this long are interpolated (and flagged); longer ones stay NaN, except
+        the dorsal side of frames whose axis and position were measured: up to
+        ``fps / (2 roll_cutoff_hz) - 1`` frames (:func:`hullrec.track.lowpass_gap`).
     body_cutoff_hz, roll_cutoff_hz : float
         Zero-phase low-pass cut-offs of body position and angles, and of roll.
     wing_window_ms : float

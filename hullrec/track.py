@@ -15,7 +15,9 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
    wing identity follows the body and cannot swap.
 3. **Body cleaning**: the body position and the body frame's axes (not its Euler angles,
    which swing by 180° near ±90° pitch) are filtered (Hampel, gaps up to ``max_gap_frames``
-   interpolated and flagged ``filled``, zero-phase Butterworth ``sosfiltfilt``); a frame
+   interpolated and flagged ``filled``, zero-phase Butterworth ``sosfiltfilt``; the dorsal
+   side of frames whose axis and position were measured over longer gaps, up to
+   :func:`lowpass_gap`); a frame
    whose body hull holds far more or fewer voxels than the frames around it (Hampel on the
    log of the count: two overlapping wings joined the body, or it lost a part) is
    interpolated too, where the gap can be bridged, and its wings are read in the
@@ -359,15 +361,18 @@ def _fill(x: np.ndarray, max_gap: int, context: int = 8,
           wide: tuple[int, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Interpolate interior NaN gaps up to ``max_gap`` frames; returns (x, filled).
 
-    With ``wide = (long_gap, ok)`` a gap whose every frame is ``ok`` (shape (n,), bool) is
-    bridged up to ``long_gap`` frames.
-
     Each gap is bridged by a cubic spline through up to ``context`` measured frames on either
     side, so that a gap at a stroke reversal is filled with a turning point rather than
     flattened (a monotone interpolant would cut the reversal short). The spline is kept within
     the range of the values measured up to ``4 · context`` frames either side of the gap
     (about a wingbeat at high-speed frame rates): where the frames next to a gap are off by a
     few degrees, its cubic can overshoot a reversal by tens of degrees.
+
+    With ``wide = (long_gap, ok)`` (``ok`` of shape (n,), bool) a gap whose every frame is
+    ``ok`` is bridged up to ``long_gap`` frames, as long as the gaps around it closer than
+    ``context`` frames, which the spline would rest on, span no more than that together: a
+    longer run of bad readings whose middle frames were not caught would otherwise be bridged
+    through them.
     """
     x = x.copy()
     bad = ~np.isfinite(x)
@@ -377,9 +382,15 @@ def _fill(x: np.ndarray, max_gap: int, context: int = 8,
     d = np.diff(np.r_[0, bad.astype(int), 0])
     starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
     good = np.flatnonzero(~bad)
-    for a, b in zip(starts, stops, strict=True):
-        longest = wide[0] if wide is not None and wide[1][a:b].all() else max_gap
-        if a == 0 or b == len(x) or b - a > max(max_gap, longest):
+    # clusters of gaps closer together than the spline's context: their first start, last stop
+    cluster = np.cumsum(np.r_[True, starts[1:] - stops[:-1] >= context])
+    first = {c: starts[cluster == c][0] for c in np.unique(cluster)}
+    last = {c: stops[cluster == c][-1] for c in np.unique(cluster)}
+    for a, b, c in zip(starts, stops, cluster, strict=True):
+        longest = max_gap
+        if wide is not None and wide[1][a:b].all() and last[c] - first[c] <= wide[0]:
+            longest = max(max_gap, wide[0])
+        if a == 0 or b == len(x) or b - a > longest:
             continue
         left = good[good < a][-context:]
         right = good[good >= b][:context]
@@ -426,25 +437,39 @@ def _unit(v):
 
 
 def lowpass_gap(max_gap: int, fps: float, cutoff_hz: float) -> int:
-    """The longest gap (frames) a series low-passed at ``cutoff_hz`` can be bridged over.
+    """The longest gap a series low-passed at ``cutoff_hz`` can be bridged over.
 
     A series that keeps nothing faster than its cutoff is set by samples half the cutoff's
-    period apart, so a gap up to that long, ``fps / (2 cutoff)`` frames, is bridged; never
-    less than ``max_gap`` (``ReconstructionConfig.max_gap_frames``), and ``max_gap`` without
-    a cutoff. :func:`track` bridges the roll so far over frames whose axis and position were
-    measured but whose dorsal side turned away.
+    period apart; a gap of ``g`` frames leaves its two neighbours ``g + 1`` frames apart, so
+    the longest gap is ``fps / (2 cutoff) - 1`` frames (19 at 8 kHz and 200 Hz). :func:`track`
+    bridges the dorsal side so far over frames whose axis and position were measured but
+    whose own dorsal side turned away.
+
+    Parameters
+    ----------
+    max_gap : int
+        Frames: ``ReconstructionConfig.max_gap_frames``, the least returned.
+    fps : float
+        Frame rate (Hz).
+    cutoff_hz : float
+        The series' low-pass cut-off (Hz); without one (0, NaN) ``max_gap`` is returned.
+
+    Returns
+    -------
+    int
+        Frames.
     """
-    if not (cutoff_hz > 0 and np.isfinite(cutoff_hz) and fps > 0):
+    if not (cutoff_hz > 0 and np.isfinite(cutoff_hz) and fps > 0 and np.isfinite(fps)):
         return int(max_gap)
-    return max(int(max_gap), int(fps / (2.0 * cutoff_hz)))
+    return max(int(max_gap), int(np.floor(fps / (2.0 * cutoff_hz))) - 1)
 
 
 def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
            smooth=True, wide=None):
-    """Hampel (and with ``trend`` :func:`trend_outliers`), fill, smooth (unless not
-    ``smooth``) one series; returns (x, filled mask). A ``periodic`` series (an angle,
-    radians) is
-    unwrapped before, and again once its outliers are out: an outlier half a turn off shifts
+    """Hampel (and with ``trend`` :func:`trend_outliers`), fill (``wide``: see :func:`_fill`),
+    smooth (unless not ``smooth``) one series; returns (x, filled mask). A ``periodic``
+    series (an angle, radians) is unwrapped before, and again once its outliers are out: an
+    outlier half a turn off shifts
     the unwrapping of every later frame by a turn, and a gap filled across such a shift would
     sweep a full turn."""
     x = unwrap_robust(x) if periodic else x.copy()

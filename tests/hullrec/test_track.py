@@ -277,19 +277,26 @@ def test_direction_outliers_find_a_run_turned_away(rng):
     assert out[100:107].all() and out.sum() <= 7 + 2 and not out[150]
 
 
+def _turn_dorsal(parts, frames, deg=50.0):
+    """The parts with these frames' dorsal side and sagittal normal turned ``deg`` in roll."""
+    out = list(parts)
+    for i in frames:
+        p = out[i]
+        turn = Rotation.from_rotvec(np.radians(deg) * p.axis).as_matrix()
+        out[i] = replace(p, dorsal=turn @ p.dorsal, sag_normal=turn @ p.sag_normal)
+    return out
+
+
 def test_track_interpolates_a_dorsal_side_turned_away(rng):
     """A run of frames whose own dorsal side and sagittal normal are read 50° off in roll:
     flagged ``turned``, their roll interpolated from the frames around them and their wings
     read in that interpolated frame; a run longer than ``max_gap_frames`` too, as long as the
-    roll's low-pass allows (:func:`lowpass_gap`: 20 frames at 8 kHz and 200 Hz), and a run
+    roll's low-pass allows (:func:`lowpass_gap`: 19 frames at 8 kHz and 200 Hz), and a run
     longer than that is left missing, body and wings."""
-    parts, (_, _, roll, phi, eta), hinge = _parts(160, rng)
+    clean, (_, _, roll, phi, eta), hinge = _parts(160, rng)
     bad, long = range(60, 66), range(100, 112)  # the second longer than max_gap_frames (8)
-    for i in [*bad, *long]:
-        p = parts[i]
-        turn = Rotation.from_rotvec(np.radians(50.0) * p.axis).as_matrix()
-        parts[i] = replace(p, dorsal=turn @ p.dorsal, sag_normal=turn @ p.sag_normal)
-    assert lowpass_gap(8, 8000.0, 200.0) == 20
+    parts = _turn_dorsal(clean, [*bad, *long])
+    assert lowpass_gap(8, 8000.0, 200.0) == 19
     k = track(parts, 8000.0, ReconstructionConfig(max_gap_frames=8), hinges=hinge)
     assert k.turned[list(bad)].all() and k.turned[list(long)].all()
     assert k.turned.sum() <= len(bad) + len(long) + 2
@@ -301,7 +308,7 @@ def test_track_interpolates_a_dorsal_side_turned_away(rng):
             assert np.max(np.abs(p - phi[list(run)])) < np.radians(1.0)
             assert np.max(np.abs(th)) < np.radians(1.0)
             assert np.max(np.abs(e - eta[list(run)])) < np.radians(1.0)
-    # a roll low-passed at 500 Hz bridges only max_gap_frames (8 > 8000 / 1000): the long
+    # a roll low-passed at 500 Hz bridges only max_gap_frames (8 > 8000 / 1000 - 1): the long
     # run is left missing, body and wings, with no frame to read it in
     assert lowpass_gap(8, 8000.0, 500.0) == 8
     k = track(parts, 8000.0, ReconstructionConfig(max_gap_frames=8, roll_cutoff_hz=500.0),
@@ -312,29 +319,67 @@ def test_track_interpolates_a_dorsal_side_turned_away(rng):
     assert np.max(np.abs(k.roll - roll)[10:90]) < np.radians(1.0)
 
 
+@pytest.mark.parametrize("length", [19, 21, 26, 34, 40])
+def test_track_never_bridges_a_turned_run_through_its_own_bad_frames(rng, monkeypatch, length):
+    """A run of dorsal sides turned 50° away, as long as the bridge (19 frames at 8 kHz) or
+    longer: up to the bridge it is filled and right; beyond it, where the middle of the run
+    may go uncaught (most of the frames around it are turned too), the bridge fills no frame
+    of it: its quality and roll are those without the bridge (``lowpass_gap`` giving
+    ``max_gap_frames``)."""
+    from hullrec import track as track_module
+
+    clean, (_, _, roll, _, _), hinge = _parts(200, rng)
+    run = range(80, 80 + length)
+    parts = _turn_dorsal(clean, run)
+    cfg = ReconstructionConfig(max_gap_frames=8)
+    k = track(parts, 8000.0, cfg, hinges=hinge)
+    q, err = k.quality["body"], np.abs(k.roll - roll)
+    assert np.all(err[10:75] < np.radians(1.0)) and np.all(err[90 + length:190] < np.radians(1.0))
+    if length <= 19:
+        assert (q[list(run)] == "filled").all() and np.all(err[list(run)] < np.radians(1.0))
+        return
+    monkeypatch.setattr(track_module, "lowpass_gap", lambda max_gap, fps, cutoff: int(max_gap))
+    plain = track(parts, 8000.0, cfg, hinges=hinge)
+    np.testing.assert_array_equal(q, plain.quality["body"])
+    np.testing.assert_allclose(k.roll, plain.roll, equal_nan=True)
+    assert (q[list(run)] != "filled").sum() >= length - 8
+
+
 def test_fill_bridges_a_longer_gap_only_where_every_frame_is_ok():
-    x = np.sin(np.linspace(0.0, 3.0, 80))
+    x = np.sin(np.linspace(0.0, 3.0, 120))
     y = x.copy()
     y[20:32] = np.nan  # 12 frames
     y[50:62] = np.nan
-    ok = np.ones(80, bool)
+    ok = np.ones(120, bool)
     ok[55] = False  # one frame of the second gap not ok: only max_gap applies there
     out, filled = _fill(y, 8, wide=(20, ok))
     assert filled[20:32].all() and not filled[50:62].any() and filled.sum() == 12
     np.testing.assert_allclose(out[20:32], x[20:32], atol=1e-3)
     assert np.isnan(out[50:62]).all()
-    out, filled = _fill(y, 8, wide=(10, ok))  # longer than long_gap: left
-    assert not filled.any()
-    out, filled = _fill(y, 8)
-    assert not filled.any()
+    assert not _fill(y, 8, wide=(11, ok))[1].any()  # longer than long_gap: left
+    assert _fill(y, 8, wide=(12, ok))[1][20:32].all()  # exactly long_gap: bridged
+    assert not _fill(y, 8)[1].any()
+    # gaps closer together than the context are judged by their span together: 12 + 3 + 6
+    z = x.copy()
+    z[20:32] = np.nan
+    z[35:41] = np.nan
+    out, filled = _fill(z, 8, wide=(20, np.ones(120, bool)))
+    assert not filled[20:32].any() and filled[35:41].all()  # the short one by max_gap
+    assert _fill(z, 8, wide=(21, np.ones(120, bool)))[1][20:41].sum() == 18
+    # at the movie's ends: never
+    e = x.copy()
+    e[:12] = np.nan
+    e[-12:] = np.nan
+    assert not _fill(e, 8, wide=(20, np.ones(120, bool)))[1].any()
 
 
 def test_lowpass_gap_is_half_the_cutoffs_period_never_less_than_max_gap():
-    assert lowpass_gap(8, 8000.0, 400.0) == 10
+    assert lowpass_gap(8, 8000.0, 400.0) == 9
     assert lowpass_gap(8, 6000.0, 400.0) == 8
-    assert lowpass_gap(3, 6000.0, 400.0) == 7
+    assert lowpass_gap(3, 6000.0, 400.0) == 6
     assert lowpass_gap(8, 8000.0, 0.0) == 8  # no low-pass: max_gap_frames
     assert lowpass_gap(0, 8000.0, float("nan")) == 0
+    assert lowpass_gap(8, float("inf"), 200.0) == 8
 
 
 def test_frames_read_the_other_way_round_are_flagged_flipped(rng):
