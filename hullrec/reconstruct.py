@@ -542,40 +542,45 @@ def outlines_agreement(projections: np.ndarray, full: Sequence[np.ndarray],
     Parameters
     ----------
     projections : numpy.ndarray, shape (n_cams, 3, 4)
+        The cameras' projection matrices (lab frame, mm, to pixels).
     full, dark : sequence of numpy.ndarray, shape (h, w)
         Each camera's silhouette of the fly and of its body (non-zero inside).
-    candidates : sequence of sequences of numpy.ndarray, shape (m, 3)
+    candidates : sequence of sequence of numpy.ndarray, shape (m, 3)
         Each candidate: closed outlines (mm, lab frame; :func:`hullrec.wingfit.posed_outline`).
 
     Returns
     -------
     numpy.ndarray, shape (len(candidates),)
         F1 of the candidate's outlines, filled and joined, against the wing pixels (fly, not
-        body), pooled over the cameras on one window per camera (the box of every
-        candidate's outlines): a model pixel on the body counts neither way, one off the fly
-        against it, a wing pixel outside every outline against it. A camera in which some
-        outline does not project as a polygon is passed over; 0 where nothing is compared.
+        body), on one window per camera (the box of every candidate's outlines): a model
+        pixel on the body counts neither way, one off the fly against it, a wing pixel
+        outside every outline against it. The pixel counts are pooled over the cameras, so
+        a camera weighs by the wing's area in it. A camera in which some outline does not
+        project as a polygon is passed over for every candidate; 0 where nothing is
+        compared.
     """
     tp = np.zeros(len(candidates))
     miss = np.zeros(len(candidates))
+    outlines = list({id(o): o for c in candidates for o in c}.values())
+    if not outlines:
+        return tp
     for p, f, d in zip(projections, full, dark, strict=True):
-        hom = np.concatenate([np.c_[o, np.ones(len(o))] for c in candidates for o in c]) @ p.T
-        with np.errstate(divide="ignore", invalid="ignore"):
-            uv = hom[:, :2] / hom[:, 2:]
-        if not len(uv) or not np.isfinite(uv).all():
+        box = _outline_box(p, outlines)
+        if box is None:
             continue
         h, w = f.shape
-        c0, r0 = np.clip(np.floor(uv.min(0)).astype(int), 0, [w, h])
-        c1, r1 = np.clip(np.ceil(uv.max(0)).astype(int) + 1, 0, [w, h])
+        c0, r0 = np.clip(box[0].astype(int), 0, [w, h])
+        c1, r1 = np.clip(box[1].astype(int), 0, [w, h])
         if c0 >= c1 or r0 >= r1:
+            continue
+        masks = {id(o): outline_mask(p, o, (r0, r1, c0, c1)) for o in outlines}
+        if any(m is None for m in masks.values()):
             continue
         fly, body = f[r0:r1, c0:c1] > 0, d[r0:r1, c0:c1] > 0
         wing = fly & ~body
-        masks = [[outline_mask(p, o, (r0, r1, c0, c1)) for o in c] for c in candidates]
-        if any(m is None for c in masks for m in c):
-            continue
-        for i, c in enumerate(masks):
-            model = np.logical_or.reduce(c) if c else np.zeros_like(wing)
+        for i, c in enumerate(candidates):
+            model = (np.logical_or.reduce([masks[id(o)] for o in c]) if len(c)
+                     else np.zeros_like(wing))
             hit = np.count_nonzero(model & wing)
             tp[i] += hit
             miss[i] += np.count_nonzero(model & ~fly) + np.count_nonzero(wing) - hit
@@ -589,24 +594,30 @@ def outlines_overlap(projections: np.ndarray, a: np.ndarray, b: np.ndarray) -> b
     (:func:`hullrec.wingfit.outline_mask`), share a pixel. A camera in which either does not
     project as a polygon is passed over."""
     for p in projections:
-        boxes = []
-        for o in (a, b):
-            hom = np.c_[o, np.ones(len(o))] @ p.T
-            with np.errstate(divide="ignore", invalid="ignore"):
-                uv = hom[:, :2] / hom[:, 2:]
-            if not np.isfinite(uv).all():
-                break
-            boxes.append((np.floor(uv.min(0)), np.ceil(uv.max(0)) + 1))
-        else:
-            (lo_a, hi_a), (lo_b, hi_b) = boxes
-            c0, r0 = np.maximum(lo_a, lo_b)
-            c1, r1 = np.minimum(hi_a, hi_b)
-            if c0 >= c1 or r0 >= r1:
-                continue
-            masks = [outline_mask(p, o, (r0, r1, c0, c1)) for o in (a, b)]
-            if all(m is not None for m in masks) and np.any(masks[0] & masks[1]):
-                return True
+        boxes = [_outline_box(p, [o]) for o in (a, b)]
+        if any(box is None for box in boxes):
+            continue
+        (lo_a, hi_a), (lo_b, hi_b) = boxes
+        c0, r0 = np.maximum(lo_a, lo_b)
+        c1, r1 = np.minimum(hi_a, hi_b)
+        if c0 >= c1 or r0 >= r1:
+            continue
+        masks = [outline_mask(p, o, (r0, r1, c0, c1)) for o in (a, b)]
+        if all(m is not None for m in masks) and np.any(masks[0] & masks[1]):
+            return True
     return False
+
+
+def _outline_box(p: np.ndarray, outlines: Sequence[np.ndarray]):
+    """The pixel box ``(lo, hi)`` (each ``(column, row)``, whole numbers, ``hi`` past the
+    end) of closed outlines (each shape (m, 3), mm, lab frame) projected by ``p`` (shape
+    (3, 4)); None where a point does not project to a finite pixel."""
+    hom = np.concatenate([np.c_[o, np.ones(len(o))] for o in outlines]) @ p.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = hom[:, :2] / hom[:, 2:]
+    if not len(uv) or not np.isfinite(uv).all():
+        return None
+    return np.floor(uv.min(0)), np.ceil(uv.max(0)) + 1
 
 
 def _body_tips(parts: FrameParts) -> list[tuple[str, str, np.ndarray, np.ndarray]]:
