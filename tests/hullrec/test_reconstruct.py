@@ -467,12 +467,69 @@ def test_outlines_agreement_pools_the_wing_pixels_of_every_camera():
     hit = sum(int(np.count_nonzero(x)) for x in ma)
     # [a] alone: its pixels hit, b's own are missed (a's pixels all lie on the fly)
     np.testing.assert_allclose(got, [1.0, 2 * hit / (2 * hit + n_ab - hit), 1.0, 0.0, 0.0])
-    assert n_a > 0
+    assert n_a > 0 and n_ab - hit > 0  # b has pixels of its own: [a] alone misses them
+    assert outlines_agreement(p, full, none, []).shape == (0,)
+    np.testing.assert_array_equal(outlines_agreement(p, full, none, [[], []]), [0.0, 0.0])
     # b's pixels on the body: no longer wing pixels to miss
     assert outlines_agreement(p, full, mb, [[a]])[0] == pytest.approx(1.0)
     # a model pixel off the fly counts against it
     moved = a + np.array([0.05, 0.0, 0.0])
     assert outlines_agreement(p, ma, none, [[moved]])[0] < 1.0
+
+
+def test_the_pair_of_wing_fits_agreeing_best_is_kept(monkeypatch):
+    """``_choose_fits``: of the four pairs of first and second fits, the one whose
+    ``outlines_agreement`` is highest (a tie: the first fits); a second fit kept has its
+    scores offset so that its best is the first fit's best; a second fit that found nothing
+    is no option."""
+    from hullrec import reconstruct
+    from hullrec.config import ReconstructionConfig
+    from hullrec.reconstruct import FrameReconstructor
+    from hullrec.wingfit import Planform
+
+    recon = FrameReconstructor(projections=np.zeros((3, 3, 4)), R_up=np.eye(3), segmenters=(),
+                               config=ReconstructionConfig(), names=("a", "b", "c"),
+                               hinges={}, planform=Planform(0.3, 0.2, 0.6, 0.7),
+                               tip_extension=1.0)
+    ends = {"a": (np.zeros(3), np.array([2.0, 0, 0])), "b": (np.zeros(3), np.array([0, 2.0, 0]))}
+    c = [np.array(v, float) for v in ([0, 1, 0], [0, 0, 1], [1, 0, 0])]
+    first = {"a": (np.array([2.0, 0, 0]), [(c[0], 0.8), (c[1], 0.6)]),
+             "b": (np.array([0, 2.0, 0]), [(c[2], 0.7), (c[1], 0.5)])}
+    again = {"a": (np.array([2.0, 0.1, 0]), [(c[1], 0.55), (c[0], 0.50)]),
+             "b": (np.array([0.1, 2.0, 0]), [(c[1], 0.40), (c[2], 0.30)])}
+    posed = recon._posed(ends, first)
+    seen = []
+
+    def given(values):
+        def agreement(projections, full, dark, candidates):
+            seen.append(candidates)
+            return np.asarray(values[:len(candidates)], float)
+        return agreement
+
+    # options in the order (first, first), (first, again), (again, first), (again, again)
+    monkeypatch.setattr(reconstruct, "outlines_agreement", given([0.5, 0.9, 0.1, 0.2]))
+    out = recon._choose_fits(None, None, ends, first, posed, again)
+    assert out["a"] is first["a"]
+    np.testing.assert_allclose(out["b"][0], again["b"][0])
+    assert [sc for _, sc in out["b"][1]] == pytest.approx([0.7, 0.6])  # offset by 0.3
+    assert all(ch is cg for (ch, _), (cg, _) in zip(out["b"][1], again["b"][1], strict=True))
+    second = recon._posed(ends, again)
+    np.testing.assert_allclose(seen[-1][1][1], second["b"])
+    np.testing.assert_allclose(seen[-1][1][0], posed["a"])
+    monkeypatch.setattr(reconstruct, "outlines_agreement", given([0.2, 0.1, 0.7, 0.7]))
+    out = recon._choose_fits(None, None, ends, first, posed, again)
+    assert out["b"] is first["b"] and out["a"][1][0][1] == pytest.approx(0.8)
+    assert out["a"][1][1][1] == pytest.approx(0.75)
+    monkeypatch.setattr(reconstruct, "outlines_agreement", given([0.4, 0.4, 0.4, 0.4]))
+    out = recon._choose_fits(None, None, ends, first, posed, again)
+    assert out["a"] is first["a"] and out["b"] is first["b"]
+    # a's second fit found nothing: only (first, first) and (first, again) are options
+    seen.clear()
+    monkeypatch.setattr(reconstruct, "outlines_agreement", given([0.1, 0.9]))
+    out = recon._choose_fits(None, None, ends, first, posed,
+                             {"a": (np.array([2.0, 0, 0]), []), "b": again["b"]})
+    assert len(seen[-1]) == 2 and out["a"] is first["a"]
+    assert out["b"][1][0][1] == pytest.approx(0.7)
 
 
 def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(monkeypatch):
@@ -543,12 +600,10 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
             assert len(calls) == 4
             np.testing.assert_allclose(calls[2][0], posed[1])
             np.testing.assert_allclose(calls[3][0], posed[0])
-            second = {side: posed_outline(planform, centroid + hinges[side],
-                                          (m - centroid - hinges[side])
-                                          / np.linalg.norm(m - centroid - hinges[side]),
-                                          f[0][0], float(np.linalg.norm(m - centroid
-                                                                        - hinges[side])))
-                      for side, (_, (m, f)) in zip(("left", "right"), calls[2:], strict=True)}
+            ends = {key: (centroid + hinges[side], None)
+                    for key, side in (("a", "left"), ("b", "right"))}
+            again = recon._posed(ends, {"a": calls[2][1], "b": calls[3][1]})
+            second = {"left": again["a"], "right": again["b"]}
             first_posed = dict(zip(("left", "right"), posed, strict=True))
             pairs = [(x, y) for x in (0, 1) for y in (0, 1)]
             agree = outlines_agreement(
