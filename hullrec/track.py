@@ -382,15 +382,17 @@ def _fill(x: np.ndarray, max_gap: int, context: int = 8,
     d = np.diff(np.r_[0, bad.astype(int), 0])
     starts, stops = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
     good = np.flatnonzero(~bad)
-    # clusters of gaps closer together than the spline's context: their first start, last stop
-    cluster = np.cumsum(np.r_[True, starts[1:] - stops[:-1] >= context])
-    first = {c: starts[cluster == c][0] for c in np.unique(cluster)}
-    last = {c: stops[cluster == c][-1] for c in np.unique(cluster)}
-    for a, b, c in zip(starts, stops, cluster, strict=True):
-        longest = max_gap
-        if wide is not None and wide[1][a:b].all() and last[c] - first[c] <= wide[0]:
-            longest = max(max_gap, wide[0])
-        if a == 0 or b == len(x) or b - a > longest:
+    longest = np.full(len(starts), max_gap)
+    if wide is not None:
+        # each gap's cluster (gaps closer together than the spline's context) and its span
+        head = np.r_[True, starts[1:] - stops[:-1] >= context]
+        heads = np.flatnonzero(head)
+        tails = np.r_[heads[1:], len(starts)] - 1
+        span = (stops[tails] - starts[heads])[np.cumsum(head) - 1]
+        ok = np.array([wide[1][a:b].all() for a, b in zip(starts, stops, strict=True)], bool)
+        longest = np.where(ok & (span <= wide[0]), max(max_gap, wide[0]), max_gap)
+    for a, b, most in zip(starts, stops, longest, strict=True):
+        if a == 0 or b == len(x) or b - a > most:
             continue
         left = good[good < a][-context:]
         right = good[good >= b][:context]
@@ -469,9 +471,8 @@ def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
     """Hampel (and with ``trend`` :func:`trend_outliers`), fill (``wide``: see :func:`_fill`),
     smooth (unless not ``smooth``) one series; returns (x, filled mask). A ``periodic``
     series (an angle, radians) is unwrapped before, and again once its outliers are out: an
-    outlier half a turn off shifts
-    the unwrapping of every later frame by a turn, and a gap filled across such a shift would
-    sweep a full turn."""
+    outlier half a turn off shifts the unwrapping of every later frame by a turn, and a gap
+    filled across such a shift would sweep a full turn."""
     x = unwrap_robust(x) if periodic else x.copy()
     half = cfg.hampel_window // 2 or 1
     x[hampel(x, half, cfg.hampel_sigmas)] = np.nan
@@ -595,13 +596,13 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     series = [np.where(odd[:, None], np.nan, centroid)[:, k] for k in range(3)] + \
         [np.where(ok3, xb, np.nan)[:, k] for k in range(3)] + \
         [np.where(ok3z, zb, np.nan)[:, k] for k in range(3)]
+    # the dorsal side of frames whose axis and position were measured (it turned away, or is
+    # an outlier) is bridged as far as the roll's low-pass allows: those frames are read in
+    # the interpolated frame
+    roll_wide = (lowpass_gap(cfg.max_gap_frames, fps, cfg.roll_cutoff_hz), body_ok & ~odd)
     for k, x in enumerate(series):
         cut = cfg.roll_cutoff_hz if k >= 6 else cfg.body_cutoff_hz
-        # the dorsal side of frames whose axis and position were measured (it turned away,
-        # or is an outlier) is bridged as far as the roll's low-pass allows: those frames
-        # are read in the interpolated frame
-        wide = (lowpass_gap(cfg.max_gap_frames, fps, cut), body_ok & ~odd) if k >= 6 else None
-        x, f = _clean(x, cfg, fps, "butter", cutoff=cut, wide=wide)
+        x, f = _clean(x, cfg, fps, "butter", cutoff=cut, wide=roll_wide if k >= 6 else None)
         body_filled |= f
         out_body.append(x)
     pos = np.column_stack(out_body[:3])
