@@ -446,13 +446,7 @@ class FrameReconstructor:
         them, without a threshold. A second fit kept has its scores offset so that its best
         keeps the first fit's score: the level the tracking judges a wing by
         (``config.min_wing_score``) is then on one rule for every frame, while the
-        rotations' differences, which the tracking chooses by, are the second fit's. Where
-        the second fit's best is the first fit's best rotation, refined (one wing plane,
-        :func:`hullrec.wingfit.same_wing_plane`), it keeps the first fit's runner-up and
-        scores instead: measured on all the wing's pixels, not only those the other wing's
-        model leaves, they tell its rotations apart by more (on the closed-loop draw 31 a
-        second fit's runner-up on the mirror branch scored 0.033 below its best, the first
-        fit's 0.078, and the tracking took the mirror branch for six frames).
+        rotations' differences, which the tracking chooses by, are the second fit's.
         """
         rot = body_rotation_of(parts)
         if not np.isfinite(rot).all():
@@ -523,8 +517,7 @@ class FrameReconstructor:
         """Of the wings' first fits and their second fits (each beside the other's first),
         the pair whose two models together agree best with the silhouettes
         (:func:`outlines_agreement`; a tie keeps the first fit). A second fit kept has its
-        scores offset so that its best keeps the first fit's score; one whose best is in the
-        plane of the first fit's best keeps the first fit's runner-up and scores."""
+        scores offset so that its best keeps the first fit's score."""
         second = self._posed(ends, again)
         options = [{"a": ka, "b": kb} for ka in ("first", "again") for kb in ("first", "again")
                    if (ka == "first" or "a" in second) and (kb == "first" or "b" in second)]
