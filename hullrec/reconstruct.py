@@ -40,7 +40,7 @@ from .segment import (
     segment,
 )
 from .track import fit_hinge
-from .wingfit import Planform, fit_wing, outline_mask, posed_outline, same_wing_plane
+from .wingfit import Planform, fit_wing, outline_mask, posed_outline
 
 __all__ = [
     "VIEWS",
@@ -530,13 +530,7 @@ class FrameReconstructor:
         for key, which in best.items():
             if which == "again":
                 moved, found = again[key]
-                mine = first[key][1]
-                if same_wing_plane(found[0][0], mine[0][0]):
-                    # the second fit only refined the first's best rotation: the runners-up
-                    # and every score stay the first fit's, measured on all the wing's pixels
-                    out[key] = (moved, [(found[0][0], mine[0][1]), *mine[1:]])
-                    continue
-                level = mine[0][1] - found[0][1]
+                level = first[key][1][0][1] - found[0][1]
                 out[key] = (moved, [(c, sc + level) for c, sc in found])
         return out
 

@@ -35,12 +35,7 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-__all__ = ["MIN_SEPARATION_DEG", "Planform", "fit_chord", "fit_chords", "fit_wing",
-           "outline_mask", "posed_outline", "same_wing_plane"]
-
-#: Two rotations of a wing about its span closer than this (degrees, the chord as an axis)
-#: are one candidate (:func:`fit_wing`).
-MIN_SEPARATION_DEG = 20.0
+__all__ = ["Planform", "fit_chord", "fit_chords", "fit_wing", "outline_mask", "posed_outline"]
 
 
 @dataclass(frozen=True)
@@ -359,14 +354,6 @@ def _candidates(found, n: int, coarse_deg: float, fine_deg: float,
     return _distinct(out, n, min_separation_deg)
 
 
-def same_wing_plane(a: np.ndarray, b: np.ndarray,
-                    within_deg: float = MIN_SEPARATION_DEG) -> bool:
-    """Whether two chords (unit vectors, shape (3,)) lie within ``within_deg`` of each other
-    as axes: a chord and its reverse are one wing plane, which the tracking reads as one
-    wing pitch."""
-    return bool(np.degrees(np.arccos(min(1.0, abs(float(np.dot(a, b)))))) < within_deg)
-
-
 def _distinct(cands: list, n: int, min_separation_deg: float) -> list[tuple[np.ndarray, float]]:
     """The best ``n`` of ``(chord, score)`` candidates, best first, each at least
     ``min_separation_deg`` from every better one as an axis (a chord and its reverse are
@@ -374,7 +361,8 @@ def _distinct(cands: list, n: int, min_separation_deg: float) -> list[tuple[np.n
     within its own range can end on the same one."""
     out = []
     for c, sc in sorted(cands, key=lambda cs: -cs[1]):
-        if not any(same_wing_plane(c, k, min_separation_deg) for k, _ in out):
+        if all(np.degrees(np.arccos(min(1.0, abs(float(np.dot(c, k)))))) >= min_separation_deg
+               for k, _ in out):
             out.append((c, sc))
         if len(out) == n:
             break
@@ -430,8 +418,7 @@ def fit_wing(projections: np.ndarray, full: Sequence[np.ndarray], dark: Sequence
              root: np.ndarray, tip: np.ndarray, *, planform: Planform = Planform(),
              other=None, other_outline: np.ndarray | None = None, n: int = 2,
              coarse_deg: float = 10.0, fine_deg: float = 2.0,
-             min_separation_deg: float = MIN_SEPARATION_DEG, samples: int = 128,
-             max_pixels: int = 800,
+             min_separation_deg: float = 20.0, samples: int = 128, max_pixels: int = 800,
              max_shift_mm: float = 0.2,
              steps_mm: Sequence[float] = (0.08, 0.04, 0.02),
              turn_deg: float = 4.0) -> tuple[np.ndarray, list[tuple[np.ndarray, float]]]:

@@ -480,9 +480,8 @@ def test_outlines_agreement_pools_the_wing_pixels_of_every_camera():
 def test_the_pair_of_wing_fits_agreeing_best_is_kept(monkeypatch):
     """``_choose_fits``: of the four pairs of first and second fits, the one whose
     ``outlines_agreement`` is highest (a tie: the first fits); a second fit kept has its
-    scores offset so that its best is the first fit's best, or, where its best rotation is
-    the first fit's (one wing plane), keeps the first fit's runner-up and scores; a second
-    fit that found nothing is no option."""
+    scores offset so that its best is the first fit's best; a second fit that found nothing
+    is no option."""
     from hullrec import reconstruct
     from hullrec.config import ReconstructionConfig
     from hullrec.reconstruct import FrameReconstructor
@@ -531,17 +530,6 @@ def test_the_pair_of_wing_fits_agreeing_best_is_kept(monkeypatch):
                              {"a": (np.array([2.0, 0, 0]), []), "b": again["b"]})
     assert len(seen[-1]) == 2 and out["a"] is first["a"]
     assert out["b"][1][0][1] == pytest.approx(0.7)
-    # a second fit that only refines the first's best rotation (10° from it, in its plane):
-    # its chord, but the first fit's runner-up and scores (of all the wing's pixels)
-    turned = np.array([0.0, np.cos(np.radians(10)), np.sin(np.radians(10))])
-    refined = {"a": (np.array([2.0, 0.1, 0]), [(turned, 0.65), (c[2], 0.62)]),
-               "b": again["b"]}
-    monkeypatch.setattr(reconstruct, "outlines_agreement", given([0.2, 0.1, 0.7, 0.3]))
-    out = recon._choose_fits(None, None, ends, first, posed, refined)
-    assert out["b"] is first["b"]
-    np.testing.assert_allclose(out["a"][0], refined["a"][0])
-    assert out["a"][1][0][0] is turned and out["a"][1][1][0] is c[1]
-    assert [sc for _, sc in out["a"][1]] == pytest.approx([0.8, 0.6])
 
 
 def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(monkeypatch):
@@ -558,7 +546,7 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
     from hullrec.config import ReconstructionConfig
     from hullrec.parts import NAN3, FrameParts, WingPart
     from hullrec.reconstruct import FrameReconstructor, outlines_agreement, outlines_overlap
-    from hullrec.wingfit import Planform, posed_outline, same_wing_plane
+    from hullrec.wingfit import Planform, posed_outline
 
     from .test_wingfit import _silhouettes
 
@@ -637,15 +625,10 @@ def test_wings_whose_models_overlap_are_fitted_again_each_explaining_the_other(m
                 h = centroid + hinges[side]
                 np.testing.assert_allclose(got.chord, f2[0][0])
                 np.testing.assert_allclose(got.tip - h, (m2 - h) * 2.0 / np.linalg.norm(m2 - h))
-                # the first fit's level; the second fit's differences, or where its best
-                # rotation only refines the first's, the first fit's runner-up and scores
+                # the first fit's level, the second fit's differences
                 assert got.score == pytest.approx(f1[0][1], abs=1e-12)
-                if same_wing_plane(f2[0][0], f1[0][0]):
-                    np.testing.assert_allclose(got.alt_chord, f1[1][0])
-                    assert got.alt_score == f1[1][1]
-                else:
-                    assert got.score - got.alt_score == pytest.approx(f2[0][1] - f2[1][1],
-                                                                      abs=1e-12)
+                assert got.score - got.alt_score == pytest.approx(f2[0][1] - f2[1][1],
+                                                                  abs=1e-12)
             # the chosen chords are, together, nearer the truth than the first fits'
             errors = []
             for chords in ((out.a.chord, out.b.chord), (first[0][1][1][0][0],

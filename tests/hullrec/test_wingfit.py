@@ -78,7 +78,7 @@ def test_candidates_are_distinct_wing_planes(rng):
     """The runner-up handed to the tracking is another wing plane: two refined peaks that
     ended on one plane (or on a chord and its reverse, one wing pitch once read) count once,
     and the next distinct candidate takes the second place."""
-    from hullrec.wingfit import _distinct, same_wing_plane
+    from hullrec.wingfit import _distinct
 
     s = np.array([0.0, 1.0, 0.0])
     a = np.array([1.0, 0.0, 0.0])
@@ -91,11 +91,6 @@ def test_candidates_are_distinct_wing_planes(rng):
     got = _distinct([cands[i] for i in order], 2, 20.0)
     assert [sc for _, sc in got] == [0.8, 0.6]
     assert len(_distinct([(a, 0.8), (turned, 0.7)], 2, 20.0)) == 1
-    # one wing plane: within MIN_SEPARATION_DEG as axes, a chord's reverse included
-    for deg, same in ((0.0, True), (19.5, True), (20.5, False), (90.0, False)):
-        c = np.array([np.cos(np.radians(deg)), 0.0, np.sin(np.radians(deg))])
-        assert same_wing_plane(a, c) is same and same_wing_plane(a, -c) is same
-    assert same_wing_plane(a, other, within_deg=70.0) and not same_wing_plane(a, other)
 
 
 def test_the_other_wings_posed_model_explains_its_pixels(rng):
