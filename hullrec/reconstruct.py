@@ -862,16 +862,21 @@ def _best_reading(h: np.ndarray, lines, pinned: bool,
     return _FLIPS[int(np.argmin(cost))]
 
 
-def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02)) -> np.ndarray:
+def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02),
+                  max_moves: int = 50) -> np.ndarray:
     """Hinge (body coordinates) that maximises ``score``: coordinate search, then a quadratic.
 
-    The coordinate search stops on a plateau of the (sampled, so slightly rough) score; a
-    quadratic fitted to the score on 19 points around its end (spacing the last step) puts the
-    peak between them, and is taken if the score there is higher.
+    At each step length the search moves (one coordinate by one step) while a move improves
+    the score, up to ``max_moves`` times (a bound on the cost only: 4 mm at the first step;
+    a cap of 6 moves once stopped the search of the family's draw 21 0.84 mm from its start,
+    its whole allowance, 0.2 mm from the drawn hinge, where searching on ends 0.1 mm from
+    it, scoring better); it stops on a plateau of the (sampled, so slightly rough) score. A
+    quadratic fitted to the score on 19 points around its end (spacing the last step) puts
+    the peak between them, and is taken if the score there is higher.
     """
     h, best = h0.copy(), score(h0)
     for step in steps:
-        for _ in range(6):
+        for _ in range(max_moves):
             trials = [h + sgn * step * e for e in np.eye(3) for sgn in (1, -1)]
             vals = [score(t) for t in trials]
             k = int(np.argmax(vals))

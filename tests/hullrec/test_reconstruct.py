@@ -27,6 +27,24 @@ def test_hinge_search_finds_a_peak_between_its_steps(rng, peak):
     assert np.linalg.norm(found - peak) < 0.002
 
 
+def test_hinge_search_goes_as_far_as_its_score_improves(rng):
+    """A start far from the peak (0.9 mm, farther than six moves of every step reach) still
+    ends on it: the search moves while a move improves the score; ``max_moves`` bounds it."""
+    peak = np.array([0.55, 0.35, 0.47])
+    a = rng.normal(size=(3, 3))
+    curvature = 0.2 * (a @ a.T) + np.eye(3)
+
+    def score(h):
+        d = h - peak
+        return 1.0 - d @ curvature @ d
+
+    start = np.array([0.18, -0.09, 0.79])
+    assert np.abs(peak - start).sum() > 6 * (0.08 + 0.04 + 0.02)
+    assert np.linalg.norm(_refine_hinge(start, score) - peak) < 0.002
+    short = _refine_hinge(start, score, max_moves=6)
+    assert np.linalg.norm(short - peak) > 0.05  # six moves per step fall short
+
+
 def test_hinge_search_keeps_its_point_when_the_quadratic_is_no_peak():
     # a ridge (no maximum of the quadratic): the coordinate search's end is kept
     def score(h):
