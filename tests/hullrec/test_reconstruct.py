@@ -28,7 +28,7 @@ def test_hinge_search_finds_a_peak_between_its_steps(rng, peak):
 
 
 def test_hinge_search_goes_as_far_as_its_score_improves(rng):
-    """A start far from the peak (0.9 mm, farther than six moves of every step reach) still
+    """A start far from the peak (1.1 mm of moves, more than six moves of every step reach) still
     ends on it: the search moves while a move improves the score; ``max_moves`` bounds it."""
     peak = np.array([0.55, 0.35, 0.47])
     a = rng.normal(size=(3, 3))
