@@ -872,13 +872,24 @@ def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02),
     its whole allowance, 0.2 mm from the drawn hinge, where searching on ends 0.1 mm from
     it, scoring better); it stops on a plateau of the (sampled, so slightly rough) score. A
     quadratic fitted to the score on 19 points around its end (spacing the last step) puts
-    the peak between them, and is taken if the score there is higher.
+    the peak between them, and is taken if the score there is higher. Each point (the same
+    floats) is scored once: a move's trials hold the point it came from, and the quadratic's
+    axis points are the last trials around its end, and a score fits the wing model in every
+    sampled frame.
     """
-    h, best = h0.copy(), score(h0)
+    seen: dict = {}
+
+    def once(h):
+        key = np.asarray(h, float).tobytes()
+        if key not in seen:
+            seen[key] = score(h)
+        return seen[key]
+
+    h, best = h0.copy(), once(h0)
     for step in steps:
         for _ in range(max_moves):
             trials = [h + sgn * step * e for e in np.eye(3) for sgn in (1, -1)]
-            vals = [score(t) for t in trials]
+            vals = [once(t) for t in trials]
             k = int(np.argmax(vals))
             if vals[k] <= best:
                 break
@@ -886,7 +897,7 @@ def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02),
     # centre, the 6 axis neighbours and the 12 edge midpoints of the cube around h
     offsets = np.array([o for o in np.ndindex(3, 3, 3)
                         if sum(abs(v - 1) for v in o) <= 2], float) - 1
-    vals = np.array([best if not o.any() else score(h + steps[-1] * o) for o in offsets])
+    vals = np.array([best if not o.any() else once(h + steps[-1] * o) for o in offsets])
     x, y, z = offsets.T
     design = np.column_stack([np.ones(len(x)), x, y, z, x * x, y * y, z * z, x * y, x * z,
                               y * z])
@@ -896,7 +907,7 @@ def _refine_hinge(h0: np.ndarray, score, steps=(0.08, 0.04, 0.02),
         peak = np.linalg.solve(hess, -c[1:4])
         if np.all(np.abs(peak) <= 1.0):
             trial = h + steps[-1] * peak
-            if score(trial) > best:
+            if once(trial) > best:
                 h = trial
     return h
 
