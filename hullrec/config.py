@@ -10,7 +10,7 @@ __all__ = ["ReconstructionConfig"]
 #: Settings for which 0 is meaningful (it turns a feature off or a limit away).
 _ZERO_ALLOWED = frozenset({"near_voxels", "min_wing_fraction", "min_wing_score",
                            "max_gap_frames", "span_shift_mm", "wing_hint_deg",
-                           "hampel_sigmas"})
+                           "hampel_sigmas", "body_median_ms"})
 
 
 @dataclass(frozen=True)
@@ -83,6 +83,13 @@ class ReconstructionConfig:
         Gaps up to this long are interpolated (and flagged); longer ones stay NaN, except
         the dorsal side of frames whose axis and position were measured: up to
         ``fps / (2 roll_cutoff_hz) - 1`` frames (:func:`hullrec.track.lowpass_gap`).
+    body_median_ms : float
+        Window of the running median of body position and long axis before their low-pass
+        (:func:`hullrec.track.running_median`; 0: none). Something that joins the body's
+        silhouettes for less than half of it at a time (two translucent wings overlapping
+        beside the body at a stroke reversal are as dark as the body) is rejected; the body's
+        own motion, slower than a wingbeat (4-5 ms at 200-250 Hz), passes (1.5 ms: 6 frames
+        each side at 8 kHz).
     body_cutoff_hz, roll_cutoff_hz : float
         Zero-phase low-pass cut-offs of body position and angles, and of roll.
     wing_window_ms : float
@@ -116,6 +123,7 @@ class ReconstructionConfig:
     hampel_window: int = 7
     hampel_sigmas: float = 4.0
     max_gap_frames: int = 8
+    body_median_ms: float = 1.5
     body_cutoff_hz: float = 400.0
     roll_cutoff_hz: float = 200.0
     wing_window_ms: float = 0.7

@@ -15,7 +15,10 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
    wing identity follows the body and cannot swap.
 3. **Body cleaning**: the body position and the body frame's axes (not its Euler angles,
    which swing by 180° near ±90° pitch) are filtered (Hampel, gaps up to ``max_gap_frames``
-   interpolated and flagged ``filled``, zero-phase Butterworth ``sosfiltfilt``; the dorsal
+   interpolated and flagged ``filled``, for position and long axis a running median over
+   ``body_median_ms`` (:func:`running_median`: what joins the body for a few frames at a
+   time, such as two wings overlapping beside it at a stroke reversal, is rejected rather
+   than spread), zero-phase Butterworth ``sosfiltfilt``; the dorsal
    side of frames whose axis and position were measured over longer gaps, up to
    :func:`lowpass_gap`); a frame
    whose body hull holds far more or fewer voxels than the frames around it (Hampel on the
@@ -61,6 +64,7 @@ __all__ = [
     "hampel",
     "leading_edge_prior",
     "lowpass_gap",
+    "running_median",
     "track",
     "trend_outliers",
     "unwrap_robust",
@@ -466,9 +470,58 @@ def lowpass_gap(max_gap: int, fps: float, cutoff_hz: float) -> int:
     return max(int(max_gap), int(np.floor(fps / (2.0 * cutoff_hz))) - 1)
 
 
+def running_median(x: np.ndarray, half_window: int, max_gap: int = 0) -> np.ndarray:
+    """Running median of a series over ``2·half_window + 1`` of its measured frames.
+
+    Each frame's window is itself and the ``half_window`` measured frames on either side:
+    frames not measured (NaN) in gaps of up to ``max_gap`` frames are skipped, longer gaps
+    part the series into runs filtered apart. The window holds as many frames on each side,
+    shrinking at a run's ends (its first and last frames keep their own values), so that a
+    series moving steadily comes back as it is, also beside a gap: a median of a window with
+    fewer frames on one side would lag behind a ramp. A disturbance of at most
+    ``half_window`` frames at a time is rejected whole (each frame takes the value of an
+    undisturbed frame of its window, off by at most what the series moves over half the
+    window), where a low-pass filter only spreads it over its neighbours.
+
+    Parameters
+    ----------
+    x : numpy.ndarray, shape (n,)
+        NaN where not measured; stays NaN there.
+    half_window : int
+        Measured frames on each side; 0 returns a copy.
+    max_gap : int
+        Longest gap (frames) skipped within a run.
+
+    Returns
+    -------
+    numpy.ndarray, shape (n,)
+    """
+    x = np.asarray(x, dtype=float)
+    out = x.copy()
+    h = int(half_window)
+    if h < 1:
+        return out
+    valid = np.isfinite(x)
+    for a, b in _runs(valid, max_gap):
+        idx = a + np.flatnonzero(valid[a:b])
+        seg = x[idx]
+        m = len(seg)
+        k = min(h, (m - 1) // 2)
+        res = seg.copy()
+        if k >= 1:
+            win = np.lib.stride_tricks.sliding_window_view(seg, 2 * k + 1)
+            res[k:m - k] = np.median(win, axis=1)
+        for i in range(k):  # the ends: windows shrunk to the frames there are
+            res[i] = np.median(seg[:2 * i + 1])
+            res[m - 1 - i] = np.median(seg[m - 1 - 2 * i:])
+        out[idx] = res
+    return out
+
+
 def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
-           smooth=True, wide=None):
+           smooth=True, wide=None, median=0):
     """Hampel (and with ``trend`` :func:`trend_outliers`), fill (``wide``: see :func:`_fill`),
+    with ``median`` a :func:`running_median` of that many frames each side,
     smooth (unless not ``smooth``) one series; returns (x, filled mask). A ``periodic``
     series (an angle, radians) is unwrapped before, and again once its outliers are out: an
     outlier half a turn off shifts the unwrapping of every later frame by a turn, and a gap
@@ -480,6 +533,8 @@ def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
         x[trend_outliers(x, half, cfg.hampel_sigmas)] = np.nan
     if periodic:
         x = unwrap_robust(x)
+    # (before the gaps are filled: a gap is bridged from its neighbours as filtered)
+    x = running_median(x, median, cfg.max_gap_frames)
     x, filled = _fill(x, cfg.max_gap_frames, wide=wide)
     if smooth:
         x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
@@ -600,9 +655,14 @@ def track(parts: Sequence[FrameParts], fps: float, config: ReconstructionConfig 
     # an outlier) is bridged as far as the roll's low-pass allows: those frames are read in
     # the interpolated frame
     roll_wide = (lowpass_gap(cfg.max_gap_frames, fps, cfg.roll_cutoff_hz), body_ok & ~odd)
+    # position and long axis: first a running median, which rejects what joins the body for
+    # a few frames at a time (two wings overlapping beside it at a stroke reversal, as dark as
+    # the body, turn one view's silhouette axis), where the low-pass would only spread it
+    half = round(0.5e-3 * cfg.body_median_ms * fps)
     for k, x in enumerate(series):
         cut = cfg.roll_cutoff_hz if k >= 6 else cfg.body_cutoff_hz
-        x, f = _clean(x, cfg, fps, "butter", cutoff=cut, wide=roll_wide if k >= 6 else None)
+        x, f = _clean(x, cfg, fps, "butter", cutoff=cut, wide=roll_wide if k >= 6 else None,
+                      median=half if k < 6 else 0)
         body_filled |= f
         out_body.append(x)
     pos = np.column_stack(out_body[:3])

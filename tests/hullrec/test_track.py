@@ -16,6 +16,7 @@ from hullrec.track import (
     fit_hinge,
     hampel,
     lowpass_gap,
+    running_median,
     track,
     trend_outliers,
     unwrap_robust,
@@ -436,6 +437,59 @@ def test_a_body_that_holds_more_voxels_than_around_it_is_interpolated(rng):
     assert (k.quality["body"][:3] == "measured").all()
     for side in ("left", "right"):
         assert np.nanmax(np.abs(k.wings[side][0][inner] - phi[inner])) < np.radians(1.0)
+
+
+def test_running_median_keeps_a_ramp_and_rejects_short_bursts(rng):
+    """A series moving steadily comes back as it is, its ends too (the window shrinks
+    symmetrically there); bursts of at most ``half_window`` frames inside a run are rejected
+    whole (every frame takes a value of the good frames in its window: off by no more than
+    the series moves over half the window); a short gap is skipped, a longer one parts the
+    series."""
+    x = 0.1 * np.arange(120.0) + rng.normal(0.0, 1.0)
+    np.testing.assert_allclose(running_median(x, 6), x)
+    y = x.copy()
+    for start in (20, 52, 84):
+        y[start:start + 6] += rng.uniform(2.0, 9.0, 6) * rng.choice([-1, 1])
+    assert np.abs(running_median(y, 6) - x).max() <= 0.1 * 6 + 1e-9
+    # a burst longer than the half window is not rejected
+    z = x.copy()
+    z[40:48] += 5.0
+    assert np.abs(running_median(z, 6) - x).max() > 1.0
+    # a short gap is skipped (each window holds six measured frames a side, so the ramp
+    # beside it comes back as it is), a burst beside it is rejected as anywhere else
+    g = x.copy()
+    g[60:63] = np.nan
+    g[63:66] += 7.0
+    out = running_median(g, 6, max_gap=3)
+    assert np.isnan(out[60:63]).all()
+    kept = np.isfinite(g)
+    assert np.abs(out[kept] - x[kept]).max() <= 0.1 * (6 + 3) + 1e-9
+    # a longer gap parts the series: each side's ends keep their own values
+    out = running_median(g, 6, max_gap=2)
+    assert out[59] == g[59] and out[63] == g[63]
+    np.testing.assert_array_equal(running_median(y, 0), y)
+
+
+def test_a_body_axis_turned_by_something_joining_it_for_a_few_frames_is_rejected(rng):
+    """Twice a wingbeat, for five frames, the measured axis tilts by 6° (two wings overlapping
+    beside the body join one view's silhouette) while the hull's voxel count hardly moves:
+    the running median before the low-pass takes it out, the low-pass alone only spreads it.
+    The body pitches at up to 0.31° a frame (2,500° s⁻¹): a frame whose window holds a burst
+    takes a good frame's value up to six frames away, so it may be off by up to 6 × 0.31°."""
+    parts, (_, pitch, _, _, _), hinge = _parts(192, rng)
+    tilt = Rotation.from_rotvec([0.0, np.radians(6.0), 0.0]).as_matrix()
+    phase = np.arange(192) % 32
+    hit = np.flatnonzero(((phase >= 4) & (phase < 9)) | ((phase >= 20) & (phase < 25)))
+    for i in hit:
+        parts[i] = replace(parts[i], axis=tilt @ parts[i].axis)
+    inner = slice(8, -8)
+    rate = np.abs(np.diff(pitch)).max()
+    err = np.abs(track(parts, 8000.0, ReconstructionConfig(), hinges=hinge).pitch - pitch)
+    raw = track(parts, 8000.0, ReconstructionConfig(body_median_ms=0.0), hinges=hinge)
+    err_raw = np.abs(raw.pitch - pitch)
+    assert err[inner].max() < 6 * rate
+    assert np.sqrt(np.mean(err[inner] ** 2)) < 0.4 * np.sqrt(np.mean(err_raw[inner] ** 2))
+    assert err_raw[inner].max() > np.radians(2.0)
 
 
 def test_track_flags_parts_measured_or_lost_at_the_edge_of_the_view(rng):
