@@ -14,11 +14,11 @@ Steps (all vectorised over frames; lab frame, mm, radians inside):
    The wing side on the ``+y_b`` side of the sagittal plane is the left wing, in every frame, so
    wing identity follows the body and cannot swap.
 3. **Body cleaning**: the body position and the body frame's axes (not its Euler angles,
-   which swing by 180° near ±90° pitch) are filtered (Hampel, gaps up to ``max_gap_frames``
-   interpolated and flagged ``filled``, for position and long axis a running median over
-   ``body_median_ms`` (:func:`running_median`: what joins the body for a few frames at a
-   time, such as two wings overlapping beside it at a stroke reversal, is rejected rather
-   than spread), zero-phase Butterworth ``sosfiltfilt``; the dorsal
+   which swing by 180° near ±90° pitch) are filtered (Hampel; for position and long axis a
+   running median over ``body_median_ms`` of measured frames, :func:`running_median`: what
+   joins the body for a few frames at a time, such as two wings overlapping beside it at a
+   stroke reversal, is rejected rather than spread; gaps up to ``max_gap_frames``
+   interpolated and flagged ``filled``; zero-phase Butterworth ``sosfiltfilt``; the dorsal
    side of frames whose axis and position were measured over longer gaps, up to
    :func:`lowpass_gap`); a frame
    whose body hull holds far more or fewer voxels than the frames around it (Hampel on the
@@ -520,10 +520,11 @@ def running_median(x: np.ndarray, half_window: int, max_gap: int = 0) -> np.ndar
 
 def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
            smooth=True, wide=None, median=0):
-    """Hampel (and with ``trend`` :func:`trend_outliers`), fill (``wide``: see :func:`_fill`),
-    with ``median`` a :func:`running_median` of that many frames each side,
-    smooth (unless not ``smooth``) one series; returns (x, filled mask). A ``periodic``
-    series (an angle, radians) is unwrapped before, and again once its outliers are out: an
+    """Hampel (and with ``trend`` :func:`trend_outliers`), with ``median`` a
+    :func:`running_median` of that many measured frames each side, fill (``wide``: see
+    :func:`_fill`), smooth (unless not ``smooth``) one series; returns (x, filled mask).
+    A ``periodic`` series (an angle, radians) is unwrapped before, and again once its
+    outliers are out: an
     outlier half a turn off shifts the unwrapping of every later frame by a turn, and a gap
     filled across such a shift would sweep a full turn."""
     x = unwrap_robust(x) if periodic else x.copy()
