@@ -534,8 +534,8 @@ def _clean(x, cfg, fps, kind, cutoff=0.0, window=0, trend=False, periodic=False,
         x[trend_outliers(x, half, cfg.hampel_sigmas)] = np.nan
     if periodic:
         x = unwrap_robust(x)
-    # (before the gaps are filled: a gap is bridged from its neighbours as filtered)
-    x = running_median(x, median, cfg.max_gap_frames)
+    if median:  # (before the gaps are filled: a gap is bridged from its neighbours as filtered)
+        x = running_median(x, median, cfg.max_gap_frames)
     x, filled = _fill(x, cfg.max_gap_frames, wide=wide)
     if smooth:
         x = _smooth(x, kind, fps, cutoff, window, cfg.wing_polyorder)
