@@ -24,6 +24,7 @@ __all__ = [
     "SIDES",
     "body_angles",
     "body_rotation",
+    "cross",
     "rot_x",
     "rot_y",
     "rot_z",
@@ -34,6 +35,22 @@ __all__ = [
 
 #: Wing sides; the sign is that of the wing's ``y_b`` component (left is +y_b).
 SIDES = {"left": 1.0, "right": -1.0}
+
+
+def cross(a, b) -> np.ndarray:
+    """Cross product of vectors ``(..., 3)`` over the last axis, broadcast.
+
+    Several times faster than ``np.cross`` on small arrays (it matters in the wing fit's and
+    the simulator's inner loops), and the same to the bit: each component is
+    ``a_i b_j - a_j b_i``, as numpy computes it.
+    """
+    a = np.asarray(a, dtype=float)
+    b = np.asarray(b, dtype=float)
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
+    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
+    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
+    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+    return out
 
 
 def _rot(angle, i, j):

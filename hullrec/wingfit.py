@@ -33,7 +33,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
+import numba
 import numpy as np
+
+from .angles import cross
 
 __all__ = ["Planform", "fit_chord", "fit_chords", "fit_wing", "outline_mask", "posed_outline"]
 
@@ -190,6 +193,76 @@ def _segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return np.linalg.norm(pts - a - t[:, None] * d, axis=1)
 
 
+@numba.njit(cache=True, nogil=True)
+def _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table, half_last,
+              ahead, behind):  # pragma: no cover (compiled)
+    """Add one view's weighted F1 of ``k`` candidate poses to ``total`` and its weight to
+    ``weights`` (both (k,), in place).
+
+    ``value`` (h, w): 1 wing, 0 outside the fly, -1 body or unknown, its pixel (0, 0) at
+    ``corner`` in the image; ``m`` (2,): the linearisation point in the image; ``disk`` (n, 2):
+    the sample points in planform coordinates; ``ax1, ax2`` (k, 2): the image of each
+    candidate's half span and half chord; ``off`` (k, 2): its centre's offset from ``m``, to
+    which ``pts`` (p, 2), the wing's pixels, are relative; ``table``: the planform's profile at
+    ``last + 1`` span fractions (``half_last = last / 2``); ``ahead, behind``: the chord's
+    extent either side of the span axis.
+
+    Precision: of a candidate's sample points clear of the body (and inside the image), the
+    share on the fly; recall: the share of ``pts`` inside it (views with fewer than 5 count
+    through precision only); the weight: the share of sample points clear of the body. The
+    arithmetic is numpy's element by element and in the same order, so that the scores are
+    those of the array expressions to the bit.
+    """
+    k, n, p = ax1.shape[0], disk.shape[0], pts.shape[0]
+    h, w = value.shape
+    last = table.shape[0] - 1
+    for i in range(k):
+        bx = m[0] + off[i, 0] - corner[0]
+        by = m[1] + off[i, 1] - corner[1]
+        clear = 0
+        hits = 0
+        for t in range(n):
+            qx = bx + disk[t, 0] * ax1[i, 0] + disk[t, 1] * ax2[i, 0]
+            qy = by + disk[t, 0] * ax1[i, 1] + disk[t, 1] * ax2[i, 1]
+            v = value[_pixel(qy, h), _pixel(qx, w)]
+            if v >= 0:
+                clear += 1
+                if v > 0:
+                    hits += 1
+        prec = hits / max(clear, 1)
+        weight = clear / n
+        if p >= 5:
+            det = ax1[i, 0] * ax2[i, 1] - ax1[i, 1] * ax2[i, 0]
+            if abs(det) < 1e-9:
+                det = 1e-9
+            inside = 0
+            for t in range(p):
+                px = pts[t, 0] - off[i, 0]
+                py = pts[t, 1] - off[i, 1]
+                x = (ax2[i, 1] * px - ax2[i, 0] * py) / det
+                y = (ax1[i, 0] * py - ax1[i, 1] * px) / det
+                y = y / (ahead if y > 0 else behind)
+                r = np.rint((x + 1) * half_last)
+                g = table[int(r)] if 0 <= r <= last else 0.0
+                if abs(y) <= g:
+                    inside += 1
+            rec = inside / p
+            total[i] += weight * 2 * prec * rec / max(prec + rec, 1e-9)
+        else:
+            total[i] += weight * prec
+        weights[i] = weights[i] + weight
+
+
+@numba.njit(cache=True, inline="always")
+def _pixel(q, size):  # pragma: no cover (compiled)
+    """numpy's ``clip(rint(q).astype(int), 0, size - 1)``, a value that does not fit an int
+    included (it becomes the smallest int, so 0)."""
+    r = np.rint(q)
+    if not r < 2.0**63 or r < 0:
+        return 0
+    return min(int(r), size - 1)
+
+
 def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max_pixels,
             pad_mm=0.0, other_outline=None):
     """How well wing poses fit the silhouettes, as a function ``score(spans, chords)``.
@@ -207,9 +280,9 @@ def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max
     if not np.isfinite(length) or length <= 0:
         return None
     s = span / length
-    u1 = np.cross(s, [1.0, 0, 0] if abs(s[0]) < 0.9 else [0, 1.0, 0])
+    u1 = cross(s, [1.0, 0, 0] if abs(s[0]) < 0.9 else [0, 1.0, 0])
     u1 /= np.linalg.norm(u1)
-    u2 = np.cross(s, u1)
+    u2 = cross(s, u1)
     centre = 0.5 * (root + tip)
     a, b = 0.5 * length, 0.5 * planform.chord_ratio * length
     views = []
@@ -270,39 +343,15 @@ def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max
     across = disk[:, 1] * profile(disk[:, 0]) / round_
     disk = np.column_stack([disk[:, 0], np.where(across > 0, ahead, behind) * across])
 
+    half_last = 0.5 * last
+
     def score(spans: np.ndarray, chords: np.ndarray) -> np.ndarray:
         total = np.zeros(len(chords))
-        weights = 0.0
+        weights = np.zeros(len(chords))
         moved = a * (spans - s)                     # (k, 3) centre offsets
         for value, corner, m, j, pts in views:
-            ax1 = (a * spans) @ j.T                 # (k, 2)
-            ax2 = (b * chords) @ j.T                # (k, 2)
-            off = moved @ j.T                       # (k, 2)
-            # precision: sample points of each candidate in the fly, of those clear of the
-            # body; the view's weight: the share clear of the body
-            q = (m + off - corner)[:, None, :] + disk[None, :, :1] * ax1[:, None, :] + \
-                disk[None, :, 1:] * ax2[:, None, :]
-            h, w = value.shape
-            col = np.clip(np.rint(q[..., 0]).astype(int), 0, w - 1)
-            row = np.clip(np.rint(q[..., 1]).astype(int), 0, h - 1)
-            v = value[row, col]
-            clear = np.sum(v >= 0, axis=1)
-            prec = np.sum(v > 0, axis=1) / np.maximum(clear, 1)
-            weight = clear / v.shape[1]
-            if pts.shape[0] >= 5:
-                # recall: wing pixels inside each candidate (planform coordinates of pts)
-                px = pts[None, :, 0] - off[:, :1]
-                py = pts[None, :, 1] - off[:, 1:]
-                det = ax1[:, 0] * ax2[:, 1] - ax1[:, 1] * ax2[:, 0]
-                det = np.where(np.abs(det) < 1e-9, 1e-9, det)[:, None]
-                x = (ax2[:, 1:] * px - ax2[:, :1] * py) / det
-                y = (ax1[:, :1] * py - ax1[:, 1:] * px) / det
-                y = y / np.where(y > 0, ahead, behind)
-                rec = np.mean(np.abs(y) <= profile(x), axis=1)
-                total += weight * 2 * prec * rec / np.maximum(prec + rec, 1e-9)
-            else:
-                total += weight * prec
-            weights = weights + weight
+            _add_view(total, weights, value, m, corner, disk, (a * spans) @ j.T,
+                      (b * chords) @ j.T, moved @ j.T, pts, table, half_last, ahead, behind)
         return total / np.maximum(weights, 1e-9)
 
     return score, s, u1, u2
@@ -311,7 +360,7 @@ def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max
 def _turn(span: np.ndarray, chord: np.ndarray, psi: np.ndarray) -> np.ndarray:
     """``chord`` turned about ``span`` by angles ``psi`` (radians, shape (k,)): shape (k, 3)."""
     psi = np.asarray(psi, dtype=float)[:, None]
-    return np.cos(psi) * chord + np.sin(psi) * np.cross(span, chord)
+    return np.cos(psi) * chord + np.sin(psi) * cross(span, chord)
 
 
 def _best_turn(score, span: np.ndarray, chord: np.ndarray, half_deg: float,
@@ -378,7 +427,7 @@ def _move_span(score, root: np.ndarray, tip: np.ndarray, span: np.ndarray, chord
     c = chord
     for step in steps_mm:
         for _ in range(8):
-            normal = np.cross(span, c)
+            normal = cross(span, c)
             moved = length * span + step * (grid[:, :1] * c + grid[:, 1:] * normal)
             moved = moved[np.linalg.norm(root + moved - tip, axis=1) <= max_shift_mm]
             spans = moved / np.linalg.norm(moved, axis=1, keepdims=True)

@@ -21,29 +21,16 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
+from hullrec.angles import body_rotation, cross, stroke_plane_rotation, wing_vectors
 from hullrec.morphology import Morphology
 
 __all__ = [
     "WingLoad",
     "body_axes_torque",
-    "cross",
     "force_coefficients",
     "still_body_pitch_torque",
     "wing_load",
 ]
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Cross product over the last axis (several times faster than ``np.cross`` on small
-    arrays, which matters in the simulator's integration loop)."""
-    a = np.asarray(a, dtype=float)
-    b = np.asarray(b, dtype=float)
-    out = np.empty(np.broadcast_shapes(a.shape, b.shape))
-    out[..., 0] = a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1]
-    out[..., 1] = a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2]
-    out[..., 2] = a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
-    return out
 
 
 def force_coefficients(alpha: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

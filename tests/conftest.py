@@ -8,10 +8,16 @@ import sys
 from pathlib import Path
 from types import SimpleNamespace
 
-import numpy as np
-import pytest
+# The session runs the sample movie's `hullrec process` beside the other tests, one on each
+# of two cores: BLAS threads of either (numpy's linear algebra here is small) would only
+# take turns with the other. Set before numpy is loaded; subprocesses inherit it.
+for _var in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
 
-from calibration.synthetic import lab_rig
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+
+from calibration.synthetic import lab_rig  # noqa: E402
 
 SHARED_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data"
 

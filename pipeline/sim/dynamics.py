@@ -23,10 +23,10 @@ from dataclasses import asdict, dataclass, field, replace
 import numpy as np
 import scipy.optimize
 
-from hullrec.angles import body_rotation, stroke_plane_rotation, wing_vectors
+from hullrec.angles import body_rotation, cross, stroke_plane_rotation, wing_vectors
 from hullrec.morphology import Morphology
 
-from ..aero import body_axes_torque, cross, wing_load
+from ..aero import body_axes_torque, wing_load
 
 __all__ = [
     "CONTROLLERS",

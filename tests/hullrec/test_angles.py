@@ -6,6 +6,7 @@ import pytest
 from hullrec.angles import (
     body_angles,
     body_rotation,
+    cross,
     rot_x,
     rot_y,
     rot_z,
@@ -93,3 +94,10 @@ def test_symmetric_stroke_reports_same_numbers():
     np.testing.assert_allclose(sr, sl - 2 * (sl @ yb) * yb, atol=1e-15)
     np.testing.assert_allclose(wing_angles(sr, cr, sp, "right"), wing_angles(sl, cl, sp, "left"),
                                atol=1e-12)
+
+
+def test_cross_is_numpys_to_the_bit(rng):
+    a, b = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
+    np.testing.assert_array_equal(cross(a, b), np.cross(a, b))
+    np.testing.assert_array_equal(cross(a[0], b), np.cross(a[0], b))  # broadcast
+    np.testing.assert_array_equal(cross(a[0], [1.0, 0, 0]), np.cross(a[0], [1.0, 0, 0]))

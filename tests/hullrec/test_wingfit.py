@@ -167,3 +167,55 @@ def test_an_outline_is_filled_on_a_window_where_it_projects():
     assert outlines_overlap(p[None], square, square + np.array([0.4, 0.2, 0]))
     assert not outlines_overlap(p[None], square, square + np.array([0.6, 0, 0]))
     assert not outlines_overlap(p[None], square, np.full((4, 3), np.nan))
+
+
+def _view_f1_numpy(value, m, corner, disk, ax1, ax2, off, pts, table, ahead, behind):
+    """One view's weighted F1 and weight, written as whole-array numpy (the compiled loop's
+    reference): precision of the sample points clear of the body, recall of ``pts``."""
+    last = len(table) - 1
+    q = (m + off - corner)[:, None, :] + disk[None, :, :1] * ax1[:, None, :] + \
+        disk[None, :, 1:] * ax2[:, None, :]
+    h, w = value.shape
+    col = np.clip(np.rint(q[..., 0]).astype(int), 0, w - 1)
+    row = np.clip(np.rint(q[..., 1]).astype(int), 0, h - 1)
+    v = value[row, col]
+    clear = np.sum(v >= 0, axis=1)
+    prec = np.sum(v > 0, axis=1) / np.maximum(clear, 1)
+    weight = clear / v.shape[1]
+    if pts.shape[0] < 5:
+        return weight * prec, weight
+    px, py = pts[None, :, 0] - off[:, :1], pts[None, :, 1] - off[:, 1:]
+    det = ax1[:, 0] * ax2[:, 1] - ax1[:, 1] * ax2[:, 0]
+    det = np.where(np.abs(det) < 1e-9, 1e-9, det)[:, None]
+    x = (ax2[:, 1:] * px - ax2[:, :1] * py) / det
+    y = (ax1[:, :1] * py - ax1[:, 1:] * px) / det
+    y = y / np.where(y > 0, ahead, behind)
+    i = np.rint((x + 1) * (0.5 * last)).astype(int)
+    g = np.where((i >= 0) & (i <= last), table[np.clip(i, 0, last)], 0.0)
+    rec = np.mean(np.abs(y) <= g, axis=1)
+    return weight * 2 * prec * rec / np.maximum(prec + rec, 1e-9), weight
+
+
+@pytest.mark.parametrize("n_pts", [0, 4, 300])
+def test_the_compiled_view_score_is_numpys_to_the_bit(rng, n_pts):
+    """The wing fit's compiled scoring loop gives the whole-array numpy expressions' scores
+    exactly, candidates reaching beyond the window and the planform's ends included."""
+    from hullrec.wingfit import _add_view, _disk
+
+    value = rng.choice([-1.0, 0.0, 1.0], size=(37, 52), p=[0.2, 0.5, 0.3])
+    m, corner = np.array([30.3, 20.7]), np.array([3.0, 1.0])
+    disk, table = _disk(128) * [1.0, 0.6], Planform(0.3, 0.3, 0.6, 0.9).profile(
+        np.linspace(0, 1, 513))
+    k = 40
+    ax1 = rng.normal(0, 15, (k, 2))
+    ax2 = rng.normal(0, 4, (k, 2))
+    ax2[0] = ax1[0] * 1e-12  # a degenerate candidate: the determinant's floor
+    off = rng.normal(0, 12, (k, 2))
+    pts = rng.normal(0, 12, (n_pts, 2))
+    total, weights = np.full(k, 0.25), np.full(k, 0.5)  # it adds to what is there
+    _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table, 256.0,
+              0.6, 1.4)
+    f1, weight = _view_f1_numpy(value, m, corner, disk, ax1, ax2, off, pts, table, 0.6, 1.4)
+    np.testing.assert_array_equal(total, 0.25 + f1)
+    np.testing.assert_array_equal(weights, 0.5 + weight)
+    assert 0 < np.count_nonzero(f1) < k or n_pts < 5  # neither trivially all nor nothing

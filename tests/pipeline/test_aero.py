@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from hullrec.morphology import Morphology
-from pipeline.aero import body_axes_torque, cross, force_coefficients, wing_load
+from pipeline.aero import body_axes_torque, force_coefficients, wing_load
 from pipeline.sim.dynamics import WingStroke, cycle_mean_load
 
 D = np.radians
@@ -18,11 +18,6 @@ def test_coefficients_match_reference():
     _c0, d0 = force_coefficients(0.0)
     assert d0 == pytest.approx(0.393, abs=1e-3)
     assert force_coefficients(D(90))[1] == pytest.approx(3.461, abs=1e-3)
-
-
-def test_cross_matches_numpy(rng):
-    a, b = rng.normal(size=(5, 3)), rng.normal(size=(5, 3))
-    np.testing.assert_allclose(cross(a, b), np.cross(a, b), atol=1e-15)
 
 
 def test_force_directions_for_a_translating_plate():

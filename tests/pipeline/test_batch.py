@@ -24,9 +24,9 @@ def experiment(tmp_path_factory):
     root = tmp_path_factory.mktemp("exp")
     movie = root / "day1" / "fly1"
     # a given pulse (no search for the one giving the scenario's deflection)
-    generate_movie(movie, GenerateOptions(scenario="pitch-up", frames=48, seed=9,
+    generate_movie(movie, GenerateOptions(scenario="pitch-up", frames=32, seed=9,
                                           image_size=(160, 160), mm_per_px=0.05,
-                                          pulse_accel=7e3), progress=False)
+                                          pulse_accel=7e3, pre_ms=1.5), progress=False)
     shutil.copytree(movie, root / "day1" / "fly2")
     bad = root / "day2" / "fly3"
     bad.mkdir(parents=True)
@@ -146,7 +146,7 @@ def test_batch_writes_analysis_reports_and_experiment_summary(serial):
         d = serial / name
         assert (d / "report.png").stat().st_size > 10_000
         s = json.loads((d / "summary.json").read_text())
-        # 6 ms of movie: too few wingbeats for the analysis, which says so
+        # 4 ms of movie: too few wingbeats for the analysis, which says so
         assert s["controller"] is None and "wingbeats" in s["controller_reason"]
     table = pd.read_csv(serial / "experiment_summary.csv")
     assert list(table.movie) == ["fly1", "fly2", "mean", "sd"]

@@ -88,7 +88,7 @@ def test_calibrate_points_bad_input(tmp_path, rig, rng):
     assert not (tmp_path / "c.toml").exists()
 
 
-def _wand_files(tmp_path, rig, rng, n_frames=120):
+def _wand_files(tmp_path, rig, rng, n_frames=60):
     rec = simulate_wand(rig, rng, n_frames=n_frames, convention=HEDRICK)
     wand = tmp_path / "wand.csv"
     pd.DataFrame(rec.to_columns()).to_csv(wand, index=False)

@@ -20,8 +20,11 @@ from pipeline.tables import KINEMATICS_COLUMNS
 @pytest.fixture(scope="module")
 def pitch_up(tmp_path_factory):
     out = tmp_path_factory.mktemp("gen") / "pitch-up"
+    # a given pulse, about what the search finds for the scenario's +25° (the search itself is
+    # tested in test_dynamics): these tests are about the movie's files
     generate_movie(out, GenerateOptions(scenario="pitch-up", frames=120, seed=3,
-                                        image_size=(320, 288)), progress=False)
+                                        image_size=(320, 288), pulse_accel=9.3e3),
+                   progress=False)
     return out
 
 
