@@ -193,7 +193,18 @@ def _segment_distance(pts: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarr
     return np.linalg.norm(pts - a - t[:, None] * d, axis=1)
 
 
-@numba.njit(cache=True, nogil=True)
+def _compiled(**options):
+    """``numba.njit``, its machine code cached beside the package (or in the user's cache
+    folder); where neither can be written, compiled afresh in each process."""
+    def wrap(fn):
+        try:
+            return numba.njit(cache=True, **options)(fn)
+        except RuntimeError:  # numba: "cannot cache function ...: no locator available"
+            return numba.njit(**options)(fn)
+    return wrap
+
+
+@_compiled(nogil=True)
 def _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table, half_last,
               ahead, behind):  # pragma: no cover (compiled)
     """Add one view's weighted F1 of ``k`` candidate poses to ``total`` and its weight to
@@ -253,7 +264,7 @@ def _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table,
         weights[i] = weights[i] + weight
 
 
-@numba.njit(cache=True, inline="always")
+@_compiled(inline="always")
 def _pixel(q, size):  # pragma: no cover (compiled)
     """numpy's ``clip(rint(q).astype(int), 0, size - 1)``, a value that does not fit an int
     included (it becomes the smallest int, so 0)."""
