@@ -219,3 +219,26 @@ def test_the_compiled_view_score_is_numpys_to_the_bit(rng, n_pts):
     np.testing.assert_array_equal(total, 0.25 + f1)
     np.testing.assert_array_equal(weights, 0.5 + weight)
     assert 0 < np.count_nonzero(f1) < k or n_pts < 5  # neither trivially all nor nothing
+
+
+def test_without_a_writable_cache_the_loop_is_compiled_in_each_process(monkeypatch):
+    """numba refuses ``cache=True`` where no cache folder can be written (a read-only
+    install without a home folder): the decorator then compiles without a cache."""
+    import numba
+
+    from hullrec import wingfit
+
+    real = numba.njit
+
+    def njit(*args, cache=False, **kw):
+        if cache:
+            raise RuntimeError("cannot cache function 'f': no locator available for file")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(numba, "njit", njit)
+
+    @wingfit._compiled(nogil=True)
+    def twice(x):
+        return 2 * x
+
+    assert twice(21) == 42
