@@ -7,6 +7,7 @@ if any, are untouched).
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
 import time
@@ -82,13 +83,34 @@ class MovieOutcome:
     seconds: float
 
 
+#: The BLAS libraries' thread counts. They are read once, when numpy loads: a spawned worker
+#: has loaded numpy (unpickling its first task imports this module) before any initializer
+#: runs, so they must be in the environment it starts with (:func:`_one_blas_thread`).
+BLAS_THREAD_VARS = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+
+
 def _limit_threads() -> None:
-    """One thread per worker process for OpenCV and the BLAS (workers already share cores)."""
+    """One OpenCV thread per worker process (workers already share the cores)."""
     import cv2
 
     cv2.setNumThreads(1)
-    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-        os.environ[var] = "1"
+
+
+@contextlib.contextmanager
+def _one_blas_thread():
+    """``os.environ`` with one BLAS thread for the worker processes started meanwhile
+    (numpy's linear algebra here is small: more threads only spin beside the other workers);
+    the variables as they were afterwards."""
+    old = {v: os.environ.get(v) for v in BLAS_THREAD_VARS}
+    os.environ.update(dict.fromkeys(BLAS_THREAD_VARS, "1"))
+    try:
+        yield
+    finally:
+        for var, value in old.items():
+            if value is None:
+                os.environ.pop(var, None)
+            else:
+                os.environ[var] = value
 
 
 def _first_line(exc: BaseException) -> str:
@@ -232,13 +254,20 @@ def _in_pool(movies: list[Path], workers: int, out_root: Path, progress: bool, k
     worker took down with the pool (``BrokenProcessPool``)."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
+
+    # spawn, not fork: forking a process whose OpenCV/BLAS threads hold locks can hang
+    ctx = multiprocessing.get_context("spawn")
+    with _one_blas_thread():  # workers start on demand, so for the pool's whole life
+        return _run_pool(ProcessPoolExecutor(max_workers=workers, initializer=_limit_threads,
+                                             mp_context=ctx), movies, out_root, progress, kw)
+
+
+def _run_pool(pool, movies: list[Path], out_root: Path, progress: bool, kw: dict):
+    """:func:`_in_pool` on a started ``pool`` (shut down before it returns)."""
     from concurrent.futures.process import BrokenProcessPool
 
     from tqdm import tqdm
 
-    # spawn, not fork: forking a process whose OpenCV/BLAS threads hold locks can hang
-    ctx = multiprocessing.get_context("spawn")
-    pool = ProcessPoolExecutor(max_workers=workers, initializer=_limit_threads, mp_context=ctx)
     outcomes, broken = [], []
     try:
         futures = [pool.submit(process_one, m, out_root, **kw) for m in movies]

@@ -323,3 +323,19 @@ def test_a_batch_killed_at_any_moment_resumes_to_the_same_results(experiment, se
     for name in ("fly1", "fly2"):
         same_as_uninterrupted(out / name, name)
     assert set(pd.read_csv(out / "batch_summary.csv").status) <= {"done", "skipped"}
+
+
+def test_pool_workers_start_with_one_blas_thread(monkeypatch):
+    """numpy reads the BLAS's thread count when it loads, which a spawned worker does before
+    its initializer runs: the pool's workers get it in the environment they start with, and
+    the batch's own environment is as it was afterwards."""
+    from pipeline.batch import BLAS_THREAD_VARS, _one_blas_thread
+
+    monkeypatch.setenv("OPENBLAS_NUM_THREADS", "8")
+    monkeypatch.delenv("MKL_NUM_THREADS", raising=False)
+    with _one_blas_thread():
+        assert {os.environ[v] for v in BLAS_THREAD_VARS} == {"1"}
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "8" and "MKL_NUM_THREADS" not in os.environ
+    with pytest.raises(KeyboardInterrupt), _one_blas_thread():
+        raise KeyboardInterrupt
+    assert os.environ["OPENBLAS_NUM_THREADS"] == "8"
