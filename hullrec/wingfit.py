@@ -205,8 +205,8 @@ def _compiled(**options):
 
 
 @_compiled(nogil=True)
-def _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table, half_last,
-              ahead, behind):  # pragma: no cover (compiled)
+def _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table, ahead,
+              behind):  # pragma: no cover (compiled)
     """Add one view's weighted F1 of ``k`` candidate poses to ``total`` and its weight to
     ``weights`` (both (k,), in place).
 
@@ -215,8 +215,7 @@ def _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table,
     the sample points in planform coordinates; ``ax1, ax2`` (k, 2): the image of each
     candidate's half span and half chord; ``off`` (k, 2): its centre's offset from ``m``, to
     which ``pts`` (p, 2), the wing's pixels, are relative; ``table``: the planform's profile at
-    ``last + 1`` span fractions (``half_last = last / 2``); ``ahead, behind``: the chord's
-    extent either side of the span axis.
+    even span fractions; ``ahead, behind``: the chord's extent either side of the span axis.
 
     Precision: of a candidate's sample points clear of the body (and inside the image), the
     share on the fly; recall: the share of ``pts`` inside it (views with fewer than 5 count
@@ -227,6 +226,7 @@ def _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table,
     k, n, p = ax1.shape[0], disk.shape[0], pts.shape[0]
     h, w = value.shape
     last = table.shape[0] - 1
+    half_last = 0.5 * last
     for i in range(k):
         bx = m[0] + off[i, 0] - corner[0]
         by = m[1] + off[i, 1] - corner[1]
@@ -343,7 +343,7 @@ def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max
     table = _profile_table(planform)
     last = len(table) - 1
 
-    def profile(x):  # g at span coordinates x in [-1, 1] (0 outside)
+    def profile(x):  # g at span coordinates x in [-1, 1] (0 outside; as in _add_view)
         i = np.rint((x + 1) * (0.5 * last)).astype(int)
         return np.where((i >= 0) & (i <= last), table[np.clip(i, 0, last)], 0.0)
 
@@ -354,15 +354,13 @@ def _scorer(projections, full, dark, root, tip, *, planform, other, samples, max
     across = disk[:, 1] * profile(disk[:, 0]) / round_
     disk = np.column_stack([disk[:, 0], np.where(across > 0, ahead, behind) * across])
 
-    half_last = 0.5 * last
-
     def score(spans: np.ndarray, chords: np.ndarray) -> np.ndarray:
         total = np.zeros(len(chords))
         weights = np.zeros(len(chords))
         moved = a * (spans - s)                     # (k, 3) centre offsets
         for value, corner, m, j, pts in views:
             _add_view(total, weights, value, m, corner, disk, (a * spans) @ j.T,
-                      (b * chords) @ j.T, moved @ j.T, pts, table, half_last, ahead, behind)
+                      (b * chords) @ j.T, moved @ j.T, pts, table, ahead, behind)
         return total / np.maximum(weights, 1e-9)
 
     return score, s, u1, u2

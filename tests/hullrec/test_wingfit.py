@@ -213,8 +213,7 @@ def test_the_compiled_view_score_is_numpys_to_the_bit(rng, n_pts):
     off = rng.normal(0, 12, (k, 2))
     pts = rng.normal(0, 12, (n_pts, 2))
     total, weights = np.full(k, 0.25), np.full(k, 0.5)  # it adds to what is there
-    _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table, 256.0,
-              0.6, 1.4)
+    _add_view(total, weights, value, m, corner, disk, ax1, ax2, off, pts, table, 0.6, 1.4)
     f1, weight = _view_f1_numpy(value, m, corner, disk, ax1, ax2, off, pts, table, 0.6, 1.4)
     np.testing.assert_array_equal(total, 0.25 + f1)
     np.testing.assert_array_equal(weights, 0.5 + weight)
